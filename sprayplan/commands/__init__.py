@@ -1,0 +1,1 @@
+"""One module per ``sprayplan`` subcommand, each with ``add_parser(subparsers)``."""
