@@ -14,7 +14,15 @@ from kinematics.errors import BadInput, FrameNotFound, SprayplanError
 
 __all__ = ["build_parser", "main"]
 
-COMMANDS = ("robot", "demo")
+
+
+def _command_modules() -> list[str]:
+    """Every module in sprayplan/commands/ that defines ``add_parser``, sorted by name."""
+    import pkgutil
+
+    import sprayplan.commands as pkg
+
+    return sorted(m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_"))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sprayplan {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for name in COMMANDS:
+    for name in _command_modules():
         importlib.import_module(f"sprayplan.commands.{name}").add_parser(sub)
     return parser
 
