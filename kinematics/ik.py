@@ -8,6 +8,7 @@ what a 5-DOF boom can do.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -94,6 +95,7 @@ class NozzleIK:
             self._wrapper = placo.RobotWrapper("", placo.Flags.ignore_collisions, robot.xml)
         except Exception as e:  # placo raises RuntimeError with its parser's message
             raise BadInput(robot.urdf_path, f"placo cannot load the URDF: {e}") from e
+        self._q_index = np.array([self._wrapper.get_joint_offset(n) for n in robot.joint_names])
         self._solver = placo.KinematicsSolver(self._wrapper)
         self._solver.mask_fbase(True)
         self._solver.enable_joint_limits(True)
@@ -112,18 +114,19 @@ class NozzleIK:
 
     # -- placo state ----------------------------------------------------------------
     def _set_q(self, q: np.ndarray) -> None:
-        for name, v in zip(self.robot.joint_names, q, strict=True):
-            self._wrapper.set_joint(name, float(v))
+        state = self._wrapper.state.q
+        state[self._q_index] = q
+        self._wrapper.state.q = state
         self._wrapper.update_kinematics()
 
     def _get_q(self) -> np.ndarray:
-        return np.array([self._wrapper.get_joint(n) for n in self.robot.joint_names])
+        return self._wrapper.state.q[self._q_index]
 
     def _errors(self, p: np.ndarray, a: np.ndarray) -> tuple[float, float]:
         T = self._wrapper.get_T_world_frame(self.tool)
-        axis = T[:3, :3] @ self.tool_axis
-        return (float(np.linalg.norm(T[:3, 3] - p)),
-                float(np.arccos(np.clip(axis @ a, -1.0, 1.0))))
+        d = T[:3, 3] - p
+        c = float(T[:3, :3].dot(self.tool_axis).dot(a))
+        return math.sqrt(float(d.dot(d))), math.acos(1.0 if c > 1.0 else (-1.0 if c < -1.0 else c))
 
     def _iterate(self, p: np.ndarray, a: np.ndarray, q0: np.ndarray
                  ) -> tuple[np.ndarray, float, float, int]:
@@ -140,7 +143,8 @@ class NozzleIK:
             e_p, e_a = new_p, new_a
             if stalled:
                 break
-        q = self.robot.limits.clamp(self._get_q())
+        lim = self.robot.limits
+        q = np.minimum(np.maximum(self._get_q(), lim.lower), lim.upper)
         return q, e_p, e_a, it
 
     # -- public ---------------------------------------------------------------------
@@ -226,10 +230,17 @@ class NozzleIK:
             raise Unreachable({"index": 0}, (ep[0], ea[0]),
                               "the first target needs a joint jump from q0 above max_jump")
         A = A / np.linalg.norm(A, axis=1, keepdims=True)
+        lim = self.robot.limits
+        q_prev2 = q_prev
         for i in range(1, n):
             self._pos_task.target_world = P[i]
             self._axis_task.targetAxis_world = A[i]
-            q, e_p, e_a, _ = self._iterate(P[i], A[i], q_prev)
+            # First-order predictor: on an evenly spaced path the joints move on, so the
+            # extrapolated start usually converges in one QP step instead of two.
+            guess = np.minimum(np.maximum(2.0 * q_prev - q_prev2, lim.lower), lim.upper)
+            q, e_p, e_a, _ = self._iterate(P[i], A[i], guess)
+            if not (e_p <= self.position_tol and e_a <= self.axis_tol) and i > 1:
+                q, e_p, e_a, _ = self._iterate(P[i], A[i], q_prev)
             if not (e_p <= self.position_tol and e_a <= self.axis_tol):
                 raise Unreachable({"index": i, "position": P[i].round(4).tolist()}, (e_p, e_a),
                                   "warm-started path IK did not converge")
@@ -238,5 +249,5 @@ class NozzleIK:
                 raise Unreachable({"index": i, "position": P[i].round(4).tolist()}, (e_p, e_a),
                                   f"joint jump {jump:.3f} > max_jump {max_jump}")
             Q[i], ep[i], ea[i] = q, e_p, e_a
-            q_prev = q
+            q_prev2, q_prev = q_prev, q
         return PathSolution(Q, ep, ea)

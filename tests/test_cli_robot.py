@@ -51,3 +51,10 @@ def test_demo_writes_metrics(tmp_path):
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     full = [row["x"] for row in m["reachability"] if row["all"] == 1.0]
     assert min(full) == 9.0
+
+
+def test_example_runs():
+    r = subprocess.run([sys.executable, str(REPO / "examples/kinematics_reach.py")], cwd=REPO,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "x = 8 m: 50% reachable" in r.stdout
