@@ -3,5 +3,7 @@
 Part of sprayplan (tunnel shotcrete spray planning). Imports no planner, sim or sprayplan.
 """
 
-__all__: list[str] = []
+from perception.area import SprayArea, areas_from_json, areas_to_json
+
+__all__ = ["SprayArea", "areas_from_json", "areas_to_json"]
 SPRAYPLAN_PACKAGE = "perception"
