@@ -8,4 +8,11 @@ TOL = {
     "ik_axis_rad": 0.1 * 3.141592653589793 / 180,
     "limits_slack": 1e-9,
     "transform_roundtrip": 1e-9,
+    "vlp16_match_m": 1e-3,
+    "outlier_removed_min": 0.95,
+    "inlier_kept_min": 0.98,
+    "registration_m": 0.01,
+    "registration_rad": 0.1 * 3.141592653589793 / 180,
+    "thickness_median_m": 0.003,
+    "thickness_p95_m": 0.010,
 }
