@@ -16,3 +16,10 @@ TOL = {
     "thickness_median_m": 0.003,
     "thickness_p95_m": 0.010,
 }
+TOL.update({
+    "camera_pixel_px": 1e-6,
+    "calib_reprojection_px": 0.5,
+    "calib_translation_m": 0.01,
+    "calib_rotation_deg": 0.2,
+    "ap_exact": 1e-12,
+})
