@@ -44,8 +44,10 @@ class CameraModel:
         object.__setattr__(self, "height", int(self.height))
 
     def validate(self, path: str = "camera") -> CameraModel:
-        """Raise ``BadInput`` unless K is an upper-triangular camera matrix with positive
-        focal lengths, dist has 5 finite values and the size is positive; returns self.
+        """Raise ``BadInput`` unless the record is usable; returns self.
+
+        K must be an upper-triangular camera matrix with positive focal lengths, dist 5
+        finite values, the size positive.
         """
         if self.K.shape != (3, 3) or not np.all(np.isfinite(self.K)):
             raise BadInput(path, f"K: expected a finite 3x3 matrix, got shape {self.K.shape}")
@@ -93,8 +95,9 @@ class CameraModel:
         return np.c_[K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]]
 
     def normalized(self, pixels: np.ndarray) -> np.ndarray:
-        """(N, 2) distorted pixels -> (N, 2) ideal normalised coordinates (OpenCV's iterative
-        undistortion, refined by Gauss-Newton to 1e-10).
+        """(N, 2) distorted pixels -> (N, 2) ideal normalised coordinates.
+
+        OpenCV's iterative undistortion, refined by Newton steps to 1e-12.
         """
         import cv2
 
@@ -124,8 +127,9 @@ class CameraModel:
         return self._to_pixels(self.normalized(pixels))
 
     def backproject(self, pixels: np.ndarray, depth: np.ndarray | float | None = None) -> np.ndarray:
-        """(N, 2) distorted pixels -> (N, 3) unit rays in ``camera_optical``, or, with ``depth``
-        (z [m], scalar or (N,)), the points at that depth.
+        """(N, 2) distorted pixels -> (N, 3) unit rays in ``camera_optical``.
+
+        With ``depth`` (z [m], scalar or (N,)): the points at that depth instead.
         """
         xy = self.normalized(pixels)
         rays = np.c_[xy, np.ones(len(xy))]
