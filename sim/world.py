@@ -1,0 +1,81 @@
+"""A scene ready to render: tunnel mesh, ray caster, the rig's boom and its two sensors."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.raycast import Raycaster
+from sim.sensors.camera import CameraImage, CameraModel
+from sim.sensors.lidar import LidarModel, LidarScan
+from sim.sensors.poses import T_world_base, default_scan_joints
+from sim.tunnel import Tunnel, build_tunnel
+
+__all__ = ["SimWorld"]
+
+
+class SimWorld:
+    """Everything needed to take captures of a ``Scene``; build once, render many times.
+
+    Args:
+        scene: the validated scene.
+        tunnel: the mesh to render (default ``build_tunnel(scene)``; pass
+            ``world.tunnel.sprayed(t)`` for an after-spraying scan).
+        robot: the boom (default ``kinematics.load_robot()``).
+
+    Poses are 4x4 ``T_world_frame`` [m]; joint vectors ``q`` have 5 values.
+
+    """
+
+    def __init__(self, scene, tunnel: Tunnel | None = None, robot=None) -> None:
+        from kinematics.robot import load_robot
+
+        self.scene = scene
+        self.tunnel = tunnel if tunnel is not None else build_tunnel(scene)
+        self.robot = robot if robot is not None else load_robot()
+        self.T_world_base = T_world_base(scene.rig.base_pose)
+        self.raycaster = Raycaster(self.tunnel)
+        self.lidar = LidarModel(scene.sensors.lidar)
+        self.camera = CameraModel(scene.sensors.camera)
+        self._scan_joints: list[np.ndarray] | None = None
+
+    def with_tunnel(self, tunnel: Tunnel) -> SimWorld:
+        """The same scene, robot and sensors around another mesh (e.g. the sprayed one)."""
+        w = SimWorld(self.scene, tunnel, self.robot)
+        w.camera = self.camera  # keeps the cached pixel rays
+        w._scan_joints = self._scan_joints
+        return w
+
+    def scan_joints(self) -> list[np.ndarray]:
+        """The capture poses: ``rig.scan_joints``, else the default sweep (sim.sensors.poses)."""
+        if self._scan_joints is None:
+            given = self.scene.rig.scan_joints
+            if given:
+                self._scan_joints = [self.robot.check_q(q, "rig.scan_joints") for q in given]
+            else:
+                self._scan_joints = default_scan_joints(self.scene, self.robot)
+        return self._scan_joints
+
+    def T_world(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """4x4 pose of a robot frame in ``world`` at joints ``q``."""
+        return self.T_world_base @ self.robot.T_base_frame(q, frame)
+
+    def rng(self, *stream: int) -> np.random.Generator:
+        """A generator fixed by the scene's seed and ``stream`` (e.g. capture id, sensor)."""
+        return np.random.default_rng(np.random.SeedSequence([int(self.scene.seed), *stream]))
+
+    def scan(self, q: np.ndarray, capture: int = 0, boards=()) -> LidarScan:
+        """The LiDAR frame at boom pose ``q`` (noise seeded by scene seed and ``capture``)."""
+        return self.scan_at(self.T_world(q, "lidar"), capture, boards)
+
+    def scan_at(self, T_world_lidar: np.ndarray, capture: int = 0, boards=()) -> LidarScan:
+        """The LiDAR frame from any sensor pose."""
+        return self.lidar.scan(self.raycaster, T_world_lidar, self.rng(capture, 1), boards)
+
+    def image(self, q: np.ndarray, capture: int = 0, boards=()) -> CameraImage:
+        """The camera image at boom pose ``q``, with material mask and arch boxes."""
+        return self.image_at(self.T_world(q, "camera_optical"), capture, boards)
+
+    def image_at(self, T_world_camera: np.ndarray, capture: int = 0, boards=()) -> CameraImage:
+        """The camera image from any camera pose (e.g. random poses for detector training)."""
+        return self.camera.render(self.raycaster, T_world_camera, self.rng(capture, 2),
+                                  self.scene.sensors.dust, boards, texture_seed=int(self.scene.seed))
