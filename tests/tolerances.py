@@ -23,3 +23,9 @@ TOL.update({
     "calib_rotation_deg": 0.2,
     "ap_exact": 1e-12,
 })
+TOL.update({  # sim (issue 3)
+    "sim_projection_px": 1e-6,
+    "sim_noise_sigmas": 3.0,
+    "sim_float32_m": 1e-4,
+    "sim_profile_m": 1e-9,
+})

@@ -195,7 +195,7 @@ def build_tunnel(scene) -> Tunnel:
     V = [rock["points"].reshape(-1, 3)]
     T = [grid_triangles(ns, nx)]
     M = [np.full(len(T[0]), int(Material.ROCK), np.uint8)]
-    inst = [np.full(len(T[0]), -1, np.int16)]
+    labels = [np.full(len(T[0]), -1, np.int16)]
     n = len(V[0])
 
     def add(v, t, mat, inst=-1):
@@ -203,7 +203,7 @@ def build_tunnel(scene) -> Tunnel:
         V.append(v)
         T.append(t)  # already offset by n
         M.append(np.full(len(t), int(mat), np.uint8))
-        inst.append(np.full(len(t), inst, np.int16))
+        labels.append(np.full(len(t), inst, np.int16))
         n += len(v)
 
     v, t = _floor(profile, tc.length, tc.overbreak + 0.3, nx, n)
@@ -222,11 +222,11 @@ def build_tunnel(scene) -> Tunnel:
         V.append(v)
         T.append(t + n)
         M.append(m)
-        inst.append(np.full(len(t), -1, np.int16))
+        labels.append(np.full(len(t), -1, np.int16))
         n += len(v)
     tunnel = Tunnel(
         _frozen(np.concatenate(V)), _frozen(np.concatenate(T).astype(np.int32)),
-        _frozen(np.concatenate(M)), _frozen(np.concatenate(inst)), profile, _frozen(arch_x),
+        _frozen(np.concatenate(M)), _frozen(np.concatenate(labels)), profile, _frozen(arch_x),
         _frozen(rock["s"]), _frozen(rock["x"]), _frozen(rock["offset"]),
         _frozen(np.zeros_like(rock["offset"])), float(tc.length), float(ac.flange_width),
         float(ac.depth), tuple(items))
