@@ -4,6 +4,12 @@ Part of sprayplan (tunnel shotcrete spray planning). Imports no planner, sim or 
 """
 
 from perception.area import SprayArea, areas_from_json, areas_to_json
+from perception.cloud import PointCloud
+from perception.filters import FilterChain
+from perception.io import load_cloud
+from perception.registration import register_scans
+from perception.thickness import measure_thickness
 
-__all__ = ["SprayArea", "areas_from_json", "areas_to_json"]
+__all__ = ["FilterChain", "PointCloud", "SprayArea", "areas_from_json", "areas_to_json", "load_cloud",
+           "measure_thickness", "register_scans"]
 SPRAYPLAN_PACKAGE = "perception"
