@@ -65,7 +65,7 @@ class Tunnel:
                 t = rng.uniform(-0.05, self.depth, m)
                 out.append(np.c_[np.full(m, xa + side * self.flange / 2), y[:m] + ny[:m] * t,
                                  z[:m] + nz[:m] * t])
-        return np.vstack(out)
+        return np.vstack(out) if out else np.zeros((0, 3))
 
     def floor(self, n, rng):
         x = rng.uniform(0, self.length, n)
