@@ -206,6 +206,42 @@ class Robot:
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.array(self.data.oMf[fid].homogeneous)
 
+    def T_base_frames(self, q: np.ndarray, frames: list[str]) -> np.ndarray:
+        """Poses of several frames at joints ``q`` from one FK pass, shape (len(frames), 4, 4)."""
+        fids = [self.frame_id(f) for f in frames]
+        q = self.check_q(q)
+        self._pin.framesForwardKinematics(self.model, self.data, q)
+        return np.array([self.data.oMf[f].homogeneous for f in fids])
+
+    def collision_shapes(self) -> list[tuple[str, np.ndarray, str, np.ndarray]]:
+        """Box and cylinder collision elements: (link, T_link_shape, kind, size).
+
+        ``size`` is (x, y, z) [m] for a box and (radius, length) [m] for a cylinder (along
+        the shape's z). Mesh collisions are not listed.
+        """
+        from scipy.spatial.transform import Rotation
+
+        out = []
+        for link in ET.fromstring(self.xml).iter("link"):
+            for col in link.findall("collision"):
+                geom = col.find("geometry")
+                if geom is None or not len(geom):
+                    continue
+                shape = geom[0]
+                org = col.find("origin")
+                T = np.eye(4)
+                if org is not None:
+                    T[:3, 3] = [float(v) for v in org.get("xyz", "0 0 0").split()]
+                    rpy = [float(v) for v in org.get("rpy", "0 0 0").split()]
+                    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+                if shape.tag == "box":
+                    out.append((link.get("name"), T, "box",
+                                np.array([float(v) for v in shape.get("size").split()])))
+                elif shape.tag == "cylinder":
+                    out.append((link.get("name"), T, "cylinder",
+                                np.array([float(shape.get("radius")), float(shape.get("length"))])))
+        return out
+
     def T_a_b(self, q: np.ndarray, a: str, b: str) -> np.ndarray:
         """4x4 transform mapping frame ``b`` coordinates to frame ``a`` at joints ``q``."""
         T_base_a = self.T_base_frame(q, a)

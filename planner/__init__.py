@@ -3,5 +3,25 @@
 Part of sprayplan (tunnel shotcrete spray planning). Imports kinematics and perception records.
 """
 
-__all__: list[str] = []
+from planner.params import SprayParams
+from planner.plan import BayReport, PlanResult, area_from_surface, plan_areas
+from planner.raster import SprayPass, raster_passes
+from planner.surface import ProfileSurface, fit_surface
+from planner.trajectory import JointTrajectory
+from planner.verify import VerifyReport, verify
+
+__all__ = [
+    "BayReport",
+    "JointTrajectory",
+    "PlanResult",
+    "ProfileSurface",
+    "SprayParams",
+    "SprayPass",
+    "VerifyReport",
+    "area_from_surface",
+    "fit_surface",
+    "plan_areas",
+    "raster_passes",
+    "verify",
+]
 SPRAYPLAN_PACKAGE = "planner"

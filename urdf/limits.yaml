@@ -12,8 +12,8 @@ joints:
     acceleration: 0.35   # lifts against gravity with the heaviest cylinder
     jerk: 1.2            # same reason as slew, plus the load on the lift cylinder
   telescope:
-    acceleration: 0.60   # the telescope cylinder is long but the moving mass is the inner boom only
-    jerk: 2.5            # limits the axial shock on the inner boom
+    acceleration: 1.0    # moves the inner boom only (no swing of the whole boom): full speed in 0.5 s
+    jerk: 5.0            # full acceleration in 0.2 s keeps the axial shock on the inner boom low
   wrist_roll:
     acceleration: 2.0    # light rotary actuator at the boom tip
     jerk: 10.0           # quick but smooth, the nozzle hose follows

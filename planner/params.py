@@ -1,0 +1,127 @@
+"""Spray parameters: the scene's ``spray:`` block and the planner's own settings."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+from kinematics.errors import BadInput
+
+__all__ = ["SprayParams"]
+
+
+@dataclass(frozen=True)
+class SprayParams:
+    """What to spray and how (defaults: ARCHITECTURE.md and shared/facts/shotcrete_process.md).
+
+    Attributes:
+        target_thickness: total lining thickness [m].
+        flow_rate_m3_h: pump output [m^3/h].
+        rebound: share of material that bounces off (0..1).
+        standoff: nozzle-to-surface distance [m].
+        sigma_ref: footprint standard deviation at the standoff [m].
+        layer_max: thickest layer one pass may build [m].
+        max_angle_deg: largest spray angle off the surface normal [deg].
+        spacing_factor: line spacing in units of sigma_ref. Parallel Gaussian passes d
+            apart ripple by about 2 exp(-2 pi^2 sigma^2 / d^2): 8.5 % for d = 2.5 sigma, and
+            layers are offset by half a spacing, which cancels that ripple between layers.
+        overrun: how far each line runs past the bay edge, over the arch flange [m].
+        embed_arches: first layer starts with passes along each arch edge.
+        embed_speed: nozzle speed of those passes [m/s].
+        sample_step: nozzle path spacing for IK [m].
+        smoothing: Gaussian smoothing length of pass paths [m] (normals: twice that).
+        dt: trajectory sample period [s], at most 0.02.
+        keep_off: least distance of nozzle and boom from the surface [m].
+        min_speed, max_speed: allowed nozzle speeds [m/s] (operator range of the AMV 4200H).
+
+    """
+
+    target_thickness: float = 0.10
+    flow_rate_m3_h: float = 10.0
+    rebound: float = 0.10
+    standoff: float = 1.5
+    sigma_ref: float = 0.15
+    layer_max: float = 0.07
+    max_angle_deg: float = 10.0
+    spacing_factor: float = 2.5
+    overrun: float = 0.075
+    embed_arches: bool = True
+    embed_speed: float = 0.3
+    sample_step: float = 0.02
+    smoothing: float = 0.1
+    dt: float = 0.02
+    keep_off: float = 0.3
+    min_speed: float = 0.05
+    max_speed: float = 0.7
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``BadInput`` naming the key whose value is out of range."""
+        positive = ("target_thickness", "flow_rate_m3_h", "standoff", "sigma_ref", "layer_max",
+                    "spacing_factor", "embed_speed", "sample_step", "smoothing", "dt", "min_speed", "max_speed")
+        for k in positive:
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise BadInput(f"spray.{k}", f"must be a number > 0, got {v!r}")
+        if not 0 <= self.rebound < 1:
+            raise BadInput("spray.rebound", f"must be in [0, 1), got {self.rebound}")
+        if not 0 <= self.max_angle_deg < 60:
+            raise BadInput("spray.max_angle_deg", f"must be in [0, 60), got {self.max_angle_deg}")
+        if self.dt > 0.02:
+            raise BadInput("spray.dt", f"must be at most 0.02 s, got {self.dt}")
+        if self.overrun < 0 or self.keep_off < 0:
+            raise BadInput("spray.overrun/keep_off", "must be >= 0")
+        if self.min_speed > self.max_speed:
+            raise BadInput("spray.min_speed", "must be <= max_speed")
+
+    @property
+    def flow_rate_m3_s(self) -> float:
+        """Pump output [m^3/s]."""
+        return self.flow_rate_m3_h / 3600.0
+
+    @property
+    def spacing(self) -> float:
+        """Distance between neighbouring lines of one layer [m]."""
+        return self.spacing_factor * self.sigma_ref
+
+    @property
+    def layers(self) -> int:
+        """Number of layers: the target in layers of at most ``layer_max``."""
+        return max(1, math.ceil(self.target_thickness / self.layer_max - 1e-9))
+
+    @property
+    def layer_thickness(self) -> float:
+        """Thickness each layer builds [m]."""
+        return self.target_thickness / self.layers
+
+    @property
+    def pass_speed(self) -> float:
+        """Nozzle speed along a spray line [m/s]: v = (1 - rebound) Q / (layer * spacing)."""
+        return (1 - self.rebound) * self.flow_rate_m3_s / (self.layer_thickness * self.spacing)
+
+    def lower_bound_s(self, area_m2: float) -> float:
+        """Physical least spray time of an area [s] (ARCHITECTURE.md)."""
+        return area_m2 * self.target_thickness / ((1 - self.rebound) * self.flow_rate_m3_s)
+
+    @classmethod
+    def from_dict(cls, d: dict | None, source: str = "spray") -> SprayParams:
+        """Build from a mapping; unknown keys are rejected with the list of known ones."""
+        d = dict(d or {})
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(d) - set(known))
+        if unknown:
+            raise BadInput(source, f"unknown keys {unknown}; known keys: {known}")
+        try:
+            return cls(**d)
+        except TypeError as e:
+            raise BadInput(source, str(e)) from e
+
+    def replace(self, **changes: object) -> SprayParams:
+        """A copy with some values changed (validated)."""
+        return SprayParams.from_dict({**asdict(self), **changes})
+
+    def as_dict(self) -> dict:
+        """All values, by name."""
+        return asdict(self)

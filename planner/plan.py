@@ -1,0 +1,341 @@
+"""Plan spray areas into one verified-ready joint trajectory.
+
+For each bay: fit its surface, lay the raster passes, place the nozzle at the standoff along
+the smoothed normal (leaning toward the boom mount, up to ``max_angle_deg``, only where the
+boom cannot be perpendicular), solve IK along each pass warm-started from the previous one,
+time each pass at its constant speed, and join everything with time-optimal Ruckig moves.
+Parts that cannot be reached are reported with their area and place, and a rig position
+from which they could be reached is suggested.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kinematics.errors import BadInput, SprayplanError, Unreachable
+from kinematics.ik import NozzleIK
+from kinematics.robot import Robot
+from perception.area import SprayArea
+from planner.params import SprayParams
+from planner.raster import SprayPass, raster_passes
+from planner.surface import ProfileSurface, fit_surface
+from planner.timing import PassSegment, Segment, pass_segment, ruckig_move, sample_segments
+from planner.trajectory import JointTrajectory
+
+__all__ = ["BayReport", "PlanResult", "area_from_surface", "plan_areas"]
+
+
+@dataclass(frozen=True)
+class BayReport:
+    """What was planned for one bay.
+
+    Attributes:
+        area_id: the bay.
+        area_m2: the bay's lining area [m^2]: profile length x (arch-to-arch width plus half
+            of each arch's flange, which the lines run over), so that bays tile the lining.
+        lower_bound_s: physical least spray time [s].
+        time_s: trajectory time spent on this bay, moves into it included [s].
+        spray_time_s: spray-on time [s].
+        efficiency: lower_bound_s / time_s.
+        passes: number of spray passes planned.
+        unreachable: parts skipped: {"area_m2", "x_range", "s_range", "z_range", "kind"}.
+        max_angle_deg: largest spray angle off the normal used [deg].
+        slowed: passes slowed below their speed by joint limits: {"requested", "speed", "kind"}.
+        suggestion: where the rig could stand to reach the skipped parts, or "".
+
+    """
+
+    area_id: int
+    area_m2: float
+    lower_bound_s: float
+    time_s: float
+    spray_time_s: float
+    efficiency: float
+    passes: int
+    unreachable: tuple = ()
+    max_angle_deg: float = 0.0
+    slowed: tuple = ()
+    suggestion: str = ""
+
+    def as_dict(self) -> dict:
+        """JSON-ready form."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planned job: the trajectory, per-bay reports, and the segments it was sampled from."""
+
+    trajectory: JointTrajectory
+    bays: tuple[BayReport, ...]
+    segments: tuple = field(repr=False, default=())
+
+    @property
+    def total_time_s(self) -> float:
+        """Whole trajectory time [s]."""
+        return self.trajectory.duration
+
+    @property
+    def efficiency(self) -> float:
+        """Sum of lower bounds over the total trajectory time."""
+        return sum(b.lower_bound_s for b in self.bays) / max(self.total_time_s, 1e-9)
+
+
+def _arch_coordinates(area: SprayArea, surf: ProfileSurface) -> tuple[float, float]:
+    """Coordinates along the surface axis of the two bounding arch planes [m]."""
+    c = area.points.mean(axis=0)
+    xs = []
+    for n, d in zip(area.arch_planes[:, :3], area.arch_planes[:, 3], strict=True):
+        den = n @ surf.axis
+        if abs(den) < 1e-6:
+            raise BadInput(f"spray area {area.id}", "an arch plane is parallel to the tunnel axis")
+        t = -(n @ c + d) / den
+        xs.append(float(c @ surf.axis + t))
+    return min(xs), max(xs)
+
+
+def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
+                      arch_x: tuple[float, float] | None = None) -> SprayArea:
+    """A spray area from any surface (``plan --surface``): bounded by planes across its axis.
+
+    Without ``arch_x`` the axis is the direction the normals vary least along (the tunnel
+    axis of a tunnel section, the horizontal of a flat panel) and the planes bound the
+    points; the normals are flipped where needed to face the rig's base (the origin).
+    """
+    P = np.asarray(points, float)
+    N = np.asarray(normals, float)
+    N = N / np.linalg.norm(N, axis=1, keepdims=True)
+    flip = np.sum(N * (-P), axis=1) < 0
+    N[flip] *= -1
+    if arch_x is not None:
+        axis = np.array([1.0, 0, 0])
+    else:
+        evals, evecs = np.linalg.eigh(N.T @ N / len(N))
+        if evals[1] < 0.2 * evals[2]:  # normals vary in one direction only or not at all
+            axis = np.cross(N.mean(axis=0), [0.0, 0.0, 1.0])
+            if np.linalg.norm(axis) < 1e-6:
+                axis = evecs[:, 0]
+        else:
+            axis = evecs[:, 0]
+        axis /= np.linalg.norm(axis)
+        if axis @ np.array([1.0, 0.3, 0.1]) < 0:
+            axis = -axis
+    x = P @ axis
+    lo, hi = (float(x.min()), float(x.max())) if arch_x is None else arch_x
+    planes = np.array([[*axis, -lo], [*axis, -hi]])
+    if arch_x is None:
+        return SprayArea(area_id, P, N, (lo, hi), planes, 1.0)
+    sel = (x >= lo) & (x <= hi)
+    return SprayArea(area_id, P[sel], N[sel], (lo, hi), planes, 1.0)
+
+
+def _nozzle_targets(sp: SprayPass, standoff: float, tilt: float, mount: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Nozzle positions and spray axes for a pass, leaning ``tilt`` [rad] off the normal."""
+    N = sp.normals
+    lean = np.broadcast_to(np.asarray(sp.tilt_dir, float), N.shape).copy()
+    if not np.any(lean):
+        lean = mount - sp.surface
+    lean = lean - np.sum(lean * N, axis=1, keepdims=True) * N
+    nrm = np.linalg.norm(lean, axis=1, keepdims=True)
+    lean = np.where(nrm > 1e-9, lean / np.maximum(nrm, 1e-12), 0.0)
+    u = math.cos(tilt) * N + math.sin(tilt) * lean
+    # embed passes aim past the flange: the nozzle sits on the bay side, spraying toward the arch
+    if np.any(sp.tilt_dir):
+        u = math.cos(tilt) * N - math.sin(tilt) * lean
+    return sp.surface + standoff * u, -u
+
+
+def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarray | None,
+                max_jump: float) -> list[tuple[int, int, np.ndarray]]:
+    """Reachable runs of a pass: (start, end exclusive, Q). Tries the fast path first."""
+    try:
+        sol = ik.solve_path(O_noz, A, q0=q_prev, max_jump=max_jump)
+        return [(0, len(O_noz), sol.q)]
+    except Unreachable:
+        pass
+    runs = []
+    cur: list[np.ndarray] = []
+    start = 0
+    q = q_prev
+    for i in range(len(O_noz)):
+        try:
+            res = ik.solve(O_noz[i], A[i], q0=q, restarts=0 if cur else 6,
+                           pick="first" if cur else "margin")
+            ok = not cur or np.max(np.abs(res.q - cur[-1])) <= max_jump
+        except Unreachable:
+            ok = False
+        if ok:
+            if not cur:
+                start = i
+            cur.append(res.q)
+            q = res.q
+        elif cur:
+            runs.append((start, i, np.array(cur)))
+            cur = []
+    if cur:
+        runs.append((start, len(O_noz), np.array(cur)))
+    return [r for r in runs if r[1] - r[0] >= 5]
+
+
+def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, axis: np.ndarray,
+                       params: SprayParams) -> str:
+    """The smallest rig move along ``axis`` from which sample points of a skipped part reach."""
+    from kinematics.reachability import reachability
+
+    idx = np.linspace(0, len(points) - 1, min(12, len(points))).astype(int)
+    P, N = points[idx], normals[idx]
+    for shift in sorted(np.arange(-4.0, 4.01, 0.5), key=abs):
+        if shift == 0:
+            continue
+        res = reachability(ik, P - shift * axis, N, params.standoff,
+                           math.radians(params.max_angle_deg), restarts=2)
+        if res.reachable.all():
+            return f"move the rig {shift:+.1f} m along its x axis to reach the skipped parts"
+    return "no rig position within 4 m along the tunnel reaches the skipped parts"
+
+
+def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | None = None,
+               home: np.ndarray | None = None, max_jump: float = 0.05,
+               on_progress: Callable[[int, int], None] | None = None) -> PlanResult:
+    """Plan all ``areas`` (in the robot's base frame) into one trajectory from and back to ``home``.
+
+    Args:
+        areas: bays to spray, in order.
+        robot: the robot; its tool frame's z axis is the spray axis.
+        params: spray parameters (defaults of the default scene).
+        home: rest configuration at start and end (default: the middle of the ranges with
+            the first prismatic joint retracted).
+        max_jump: largest joint step between neighbouring IK samples [rad or m].
+        on_progress: called with (passes done, passes total) while planning.
+
+    """
+    params = params or SprayParams()
+    if not areas:
+        raise BadInput("areas", "no spray areas to plan")
+    for a in areas:
+        if a.frame != robot.base:
+            raise BadInput(f"spray area {a.id}", f"must be in the robot's base frame "
+                           f"{robot.base!r}, got {a.frame!r}")
+    lim = robot.limits
+    ik = NozzleIK(robot, position_tol=1e-6, axis_tol=1e-6)
+    if home is None:
+        home = robot.neutral()
+        for i, pr in enumerate(robot.prismatic):
+            if pr:
+                home[i] = lim.lower[i]
+                break
+    home = robot.clamp(home)
+    mount = robot.T_base_frame(robot.neutral(), robot.frames[1] if len(robot.frames) > 1
+                               else robot.base)[:3, 3]
+    if "boom_mount" in robot.frames:
+        mount = robot.T_base_frame(robot.neutral(), "boom_mount")[:3, 3]
+
+    plans = []
+    for area in areas:
+        surf = fit_surface(area.points, area.normals, area.arch_planes)
+        ax = _arch_coordinates(area, surf)
+        passes = raster_passes(area.id, surf, ax, params)
+        # The bay's lining runs over half of each bounding arch (its lines cover that far),
+        # so that neighbouring bays tile the lining.
+        area_m2 = surf.profile_length * (ax[1] - ax[0] + 2 * params.overrun)
+        plans.append((area, surf, ax, passes, area_m2))
+    total_passes = sum(len(p[3]) for p in plans)
+
+    segments: list[Segment] = []
+    reports = []
+    state = (home, np.zeros(robot.nq), np.zeros(robot.nq))
+    q_prev: np.ndarray | None = home
+    done = 0
+    tilts = [0.0, math.radians(params.max_angle_deg) / 2, math.radians(params.max_angle_deg)]
+    for area, surf, _ax, passes, area_m2 in plans:
+        t_embed = 0.0
+        speeds: dict[int, float] = {}
+        unreachable = []
+        slowed = []
+        max_tilt = 0.0
+        n_pass = 0
+        first_seg = len(segments)
+        skipped_pts, skipped_nrm = [], []
+        for sp in passes:
+            best = None
+            base_tilts = [0.8 * math.radians(params.max_angle_deg)] if sp.kind == "embed" else tilts
+            for tilt in base_tilts:
+                O_noz, A = _nozzle_targets(sp, params.standoff, tilt, mount)
+                runs = _solve_pass(ik, O_noz, A, q_prev, max_jump)
+                covered = sum(r[1] - r[0] for r in runs)
+                if best is None or covered > best[0]:
+                    best = (covered, tilt, O_noz, runs)
+                if covered == len(O_noz):
+                    break
+            covered, tilt, O_noz, runs = best
+            mask = np.zeros(len(O_noz), bool)
+            if sp.kind == "line" and sp.layer not in speeds:
+                # Embed passes are part of the first layer's material: its lines build only
+                # what the embed passes (timed just before) have not put on the bay.
+                h_embed = (1 - params.rebound) * params.flow_rate_m3_s * t_embed / area_m2
+                h = params.layer_thickness - (h_embed if sp.layer == 0 else 0.0)
+                v = (1 - params.rebound) * params.flow_rate_m3_s / (max(h, 1e-6) * params.spacing)
+                speeds[sp.layer] = float(np.clip(v, params.min_speed, params.max_speed))
+            for s0, s1, Q in runs:
+                mask[s0:s1] = True
+                speed = speeds[sp.layer] if sp.kind == "line" else params.embed_speed
+                seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
+                if seg.speed < speed - 1e-9:
+                    slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
+                first_move = not segments
+                move = ruckig_move(lim, state, seg.start_state(), -1 if first_move else area.id,
+                                   "approach" if first_move else "between passes")
+                segments += [move, seg]
+                if sp.kind == "embed":
+                    t_embed += seg.duration
+                state = seg.end_state()
+                q_prev = state[0]
+                n_pass += 1
+                if sp.kind != "embed":
+                    max_tilt = max(max_tilt, tilt)
+            if not mask.all():
+                miss = ~mask
+                pts = sp.surface[miss]
+                length = float(np.count_nonzero(miss)) * params.sample_step
+                width = params.spacing if sp.kind == "line" else params.sigma_ref
+                unreachable.append({
+                    "kind": sp.kind,
+                    "area_m2": round(length * width, 4),
+                    "x_range": [round(float(v), 3) for v in (pts @ surf.axis).min(keepdims=True).tolist()
+                                + (pts @ surf.axis).max(keepdims=True).tolist()],
+                    "s_range": [round(float(sp.s), 3)] * 2 if sp.kind == "line" else [],
+                    "z_range": [round(float(pts[:, 2].min()), 3), round(float(pts[:, 2].max()), 3)],
+                })
+                skipped_pts.append(pts)
+                skipped_nrm.append(sp.normals[miss])
+            done += 1
+            if on_progress:
+                on_progress(done, total_passes)
+        bay_segments = segments[first_seg:]
+        t_bay = sum(s.duration for s in bay_segments)
+        t_spray = sum(s.duration for s in bay_segments if s.spray_on)
+        lb = params.lower_bound_s(area_m2)
+        suggestion = ""
+        if skipped_pts:
+            suggestion = _suggest_rig_shift(ik, np.concatenate(skipped_pts), np.concatenate(skipped_nrm),
+                                            surf.axis, params)
+        reports.append(BayReport(area.id, round(area_m2, 4), round(lb, 3), round(t_bay, 3),
+                                 round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,
+                                 n_pass, tuple(unreachable), round(math.degrees(max_tilt), 2),
+                                 tuple(slowed), suggestion))
+    if not any(isinstance(s, PassSegment) for s in segments):
+        raise SprayplanError("nothing of the spray areas is reachable: " +
+                             "; ".join(r.suggestion for r in reports if r.suggestion))
+    segments.append(ruckig_move(lim, state, (home, np.zeros(robot.nq), np.zeros(robot.nq)), -1, "retreat"))
+    t, q, qd, qdd, spray, _ = sample_segments(segments, params.dt)
+    traj = JointTrajectory(robot.joint_names, params.dt, t, q, qd, qdd, spray,
+                           {"flow_rate_m3_s": params.flow_rate_m3_s, "rebound": params.rebound,
+                            "sigma_ref": params.sigma_ref, "standoff": params.standoff,
+                            "target_thickness": params.target_thickness},
+                           lim.as_dict())
+    return PlanResult(traj, tuple(reports), tuple(segments))

@@ -1,0 +1,112 @@
+"""Raster paths across a bay: lines from arch to arch, stepped along the profile, zig-zag.
+
+Each wall is sprayed bottom-up (rebound must not be trapped): the lines of the part of the
+profile below one side of the apex come first, from the foot up, then the other side from
+its foot up. Layers are offset by half a line spacing, so that the ripple of one layer's
+Gaussian passes falls between the passes of the next. The first layer begins with passes
+along each arch edge, aimed past the flange into the gap behind it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from planner.params import SprayParams
+from planner.surface import ProfileSurface
+
+__all__ = ["SprayPass", "raster_passes"]
+
+
+@dataclass(frozen=True)
+class SprayPass:
+    """One spray-on stroke of the nozzle at constant speed.
+
+    Attributes:
+        area_id: the bay it belongs to.
+        kind: "line" (across the bay) or "embed" (along an arch edge).
+        layer: layer index from 0.
+        surface: surface points it aims at, shape (M, 3) [m], spaced ``sample_step`` apart.
+        normals: smoothed unit normals there, shape (M, 3).
+        speed: nozzle speed [m/s].
+        s: profile coordinate of a line [m] (NaN for embed passes).
+        tilt_dir: unit direction the spray axis leans toward (embed passes lean into the
+            arch), zeros for passes sprayed along the normal.
+
+    """
+
+    area_id: int
+    kind: str
+    layer: int
+    surface: np.ndarray
+    normals: np.ndarray
+    speed: float
+    s: float
+    tilt_dir: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def length(self) -> float:
+        """Path length of the aimed-at points [m]."""
+        return float(np.sum(np.linalg.norm(np.diff(self.surface, axis=0), axis=1)))
+
+    def reversed(self) -> SprayPass:
+        """The same pass run the other way."""
+        return SprayPass(self.area_id, self.kind, self.layer, self.surface[::-1].copy(),
+                         self.normals[::-1].copy(), self.speed, self.s, self.tilt_dir)
+
+
+def _smooth(P: np.ndarray, N: np.ndarray, step: float, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian smoothing along the pass: a nozzle path and normals free of surface noise."""
+    sig = max(length / step, 1.0)
+    # Smooth the deviation from the chord, so that the ends stay where they are.
+    chord = P[0] + np.linspace(0.0, 1.0, len(P))[:, None] * (P[-1] - P[0])
+    Ps = chord + gaussian_filter1d(P - chord, sig, axis=0, mode="nearest")
+    Ns = gaussian_filter1d(N, 2 * sig, axis=0, mode="nearest")
+    return Ps, Ns / np.linalg.norm(Ns, axis=1, keepdims=True)
+
+
+def _line_s_values(surf: ProfileSurface, spacing: float, offset: float) -> list[np.ndarray]:
+    """Line positions s [m] per side of the apex, each ordered from its foot upward."""
+    s0, s1 = surf.s_range
+    s_all = np.arange(s0 + offset, s1 + 1e-9, spacing)
+    apex = surf.s_apex
+    low_side = s_all[s_all <= apex]            # foot at s0 -> apex
+    high_side = s_all[s_all > apex][::-1]      # foot at s1 -> apex
+    return [side for side in (low_side, high_side) if len(side)]
+
+
+def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float],
+                  params: SprayParams) -> list[SprayPass]:
+    """The ordered spray passes of one bay (before IK; poses follow from the normals)."""
+    spacing = params.spacing
+    step = params.sample_step
+    radius = max(params.sigma_ref, 2 * step)
+    x0, x1 = arch_x[0] - params.overrun, arch_x[1] + params.overrun
+    nx = max(int(np.ceil((x1 - x0) / step)), 1) + 1
+    xs = np.linspace(x0, x1, nx)
+    out: list[SprayPass] = []
+    forward = True
+    for layer in range(params.layers):
+        if layer == 0 and params.embed_arches:
+            # Along each arch edge, the profile from each foot up to the apex.
+            ns = max(int(np.ceil(surf.profile_length / step)), 1) + 1
+            s_line = np.linspace(surf.s_range[0], surf.s_range[1], ns)
+            for xe, lean in ((arch_x[0], -surf.axis), (arch_x[1], surf.axis)):
+                for side in (s_line[s_line <= surf.s_apex], s_line[s_line > surf.s_apex][::-1]):
+                    if len(side) < 2:
+                        continue
+                    P, N = surf.sample(np.full(len(side), xe), side, radius)
+                    P, N = _smooth(P, N, step, params.smoothing)
+                    out.append(SprayPass(area_id, "embed", 0, P, N, params.embed_speed,
+                                         float("nan"), tuple(float(v) for v in lean)))
+        offset = spacing / 2 if layer % 2 == 0 else 0.0
+        for side in _line_s_values(surf, spacing, offset):
+            for s in side:
+                P, N = surf.sample(xs, np.full(nx, s), radius)
+                P, N = _smooth(P, N, step, params.smoothing)
+                p = SprayPass(area_id, "line", layer, P, N, params.pass_speed, float(s))
+                out.append(p if forward else p.reversed())
+                forward = not forward
+    return out

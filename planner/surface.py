@@ -1,0 +1,161 @@
+"""A spray area's surface in (x, s) coordinates: along the tunnel axis and along the profile.
+
+The profile coordinate ``s`` [m] is arc length along the area's own cross-section, found by
+a robust slice fit of its points (median per angular bin about the point the normals meet),
+not by an assumed cylinder, so that overbreak and real profiles are followed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+from scipy.spatial import cKDTree
+
+from kinematics.errors import BadInput
+
+__all__ = ["ProfileSurface", "fit_surface"]
+
+
+@dataclass(frozen=True)
+class ProfileSurface:
+    """Parametrised surface of one area.
+
+    Attributes:
+        axis: unit tunnel-axis direction (line direction) in the area frame.
+        u, w: unit vectors spanning the cross-section plane (w is "up" where possible).
+        s_of_point: s [m] of every area point, shape (N,).
+        x_of_point: coordinate along ``axis`` [m] of every point, shape (N,).
+        s_range: (s_min, s_max) [m]; s_apex: s of the profile's highest point [m].
+        points, normals: the area's points and normals, shape (N, 3).
+
+    """
+
+    axis: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    s_of_point: np.ndarray
+    x_of_point: np.ndarray
+    s_range: tuple[float, float]
+    s_apex: float
+    points: np.ndarray
+    normals: np.ndarray
+    profile_s: np.ndarray
+    profile_uv: np.ndarray
+
+    @property
+    def profile_length(self) -> float:
+        """Length of the profile [m]."""
+        return self.s_range[1] - self.s_range[0]
+
+    def _tree(self) -> cKDTree:
+        tree = self.__dict__.get("_kd")
+        if tree is None:
+            tree = cKDTree(np.c_[self.x_of_point, self.s_of_point])
+            object.__setattr__(self, "_kd", tree)
+        return tree
+
+    def sample(self, x: np.ndarray, s: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """Surface points and smoothed unit normals at (x, s) [m].
+
+        Each sample is the median of the area points within ``radius`` in (x, s) (the nearest
+        8 where fewer), shifted along the tunnel axis to the asked x; the normal is their
+        mean, normalised. Beyond the area's x range the nearest data is extended.
+        """
+        tree = self._tree()
+        q = np.c_[x, s]
+        lo, hi = self.x_of_point.min(), self.x_of_point.max()
+        q_clamped = np.c_[np.clip(x, lo, hi), s]
+        idx_lists = tree.query_ball_point(q_clamped, radius)
+        _, nearest = tree.query(q_clamped, k=min(8, len(self.points)))
+        P = np.empty((len(q), 3))
+        N = np.empty((len(q), 3))
+        for i, idx in enumerate(idx_lists):
+            if len(idx) < 4:
+                idx = np.atleast_1d(nearest[i])
+            pts = self.points[idx]
+            p = np.median(pts, axis=0)
+            p = p + (x[i] - p @ self.axis) * self.axis
+            n = self.normals[idx].mean(axis=0)
+            P[i], N[i] = p, n / np.linalg.norm(n)
+        return P, N
+
+
+def _axis_from_planes(arch_planes: np.ndarray) -> np.ndarray:
+    n = np.asarray(arch_planes, float)[:, :3]
+    a = n[0] if n[0] @ np.array([1.0, 0, 0]) >= 0 else -n[0]
+    b = n[1] if n[1] @ a >= 0 else -n[1]
+    axis = a + b
+    return axis / np.linalg.norm(axis)
+
+
+def fit_surface(points: np.ndarray, normals: np.ndarray, arch_planes: np.ndarray | None = None,
+                bin_width: float = 0.05) -> ProfileSurface:
+    """Fit the (x, s) parametrisation of an area.
+
+    Args:
+        points, normals: shape (N, 3); normals point toward the nozzle.
+        arch_planes: (2, 4) bounding planes; their normals give the tunnel axis (default x).
+        bin_width: profile bin length [m] of the slice fit.
+
+    """
+    P = np.asarray(points, float)
+    N = np.asarray(normals, float)
+    if len(P) < 10:
+        raise BadInput("area", f"need at least 10 surface points, got {len(P)}")
+    axis = _axis_from_planes(arch_planes) if arch_planes is not None else np.array([1.0, 0, 0])
+    up = np.array([0.0, 0, 1])
+    u = np.cross(up, axis)
+    if np.linalg.norm(u) < 1e-6:
+        u = np.cross(np.array([0.0, 1, 0]), axis)
+    u /= np.linalg.norm(u)
+    w = np.cross(axis, u)
+    c = np.c_[P @ u, P @ w]
+    n2 = np.c_[N @ u, N @ w]
+    n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-12)
+    # Point nearest to all normal lines: the profile's centre of curvature.
+    M = np.eye(2)[None] - n2[:, :, None] * n2[:, None, :]
+    A = M.sum(axis=0)
+    b = np.einsum("nij,nj->i", M, c)
+    evals = np.linalg.eigvalsh(A / len(P))
+    r = c - c.mean(axis=0)
+    if evals[0] > 0.05:
+        centre = np.linalg.solve(A, b)
+        d = c - centre
+        ang = np.arctan2(d[:, 1], d[:, 0])
+        mean_dir = np.arctan2(np.mean(np.sin(ang)), np.mean(np.cos(ang)))
+        t = np.angle(np.exp(1j * (ang - mean_dir)))  # in (-pi, pi), cut opposite the mean
+        radius = float(np.median(np.linalg.norm(d, axis=1)))
+        t_len = t * radius
+    else:  # nearly flat: parametrise along the principal direction
+        _, _, vt = np.linalg.svd(r, full_matrices=False)
+        t_len = r @ vt[0]
+    order = np.argsort(t_len)
+    nb = max(int(np.ceil((t_len.max() - t_len.min()) / bin_width)), 2)
+    edges = np.linspace(t_len.min(), t_len.max(), nb + 1)
+    which = np.clip(np.searchsorted(edges, t_len, side="right") - 1, 0, nb - 1)
+    med = []
+    tmid = []
+    for k in range(nb):
+        sel = which == k
+        if sel.sum() >= 3:
+            med.append(np.median(c[sel], axis=0))
+            tmid.append(np.median(t_len[sel]))
+    med = np.array(med)
+    tmid = np.array(tmid)
+    if len(med) < 2:
+        raise BadInput("area", "the points do not form a profile (too few distinct slices)")
+    med = uniform_filter1d(med, size=min(5, len(med)), axis=0, mode="nearest")
+    seg = np.linalg.norm(np.diff(med, axis=0), axis=1)
+    s_nodes = np.r_[0.0, np.cumsum(seg)]
+    s_pts = np.interp(t_len, tmid, s_nodes)
+    # Beyond the first/last bin centre, extend by the parameter difference.
+    s_pts = np.where(t_len < tmid[0], s_nodes[0] - (tmid[0] - t_len), s_pts)
+    s_pts = np.where(t_len > tmid[-1], s_nodes[-1] + (t_len - tmid[-1]), s_pts)
+    s_pts = s_pts - s_pts.min()
+    s_nodes = s_nodes - (s_nodes[0] - np.interp(tmid[0], t_len[order], s_pts[order]))
+    heights = med @ np.array([0.0, 1.0])  # w coordinate of the profile
+    s_apex = float(s_nodes[int(np.argmax(heights))])
+    return ProfileSurface(axis, u, w, s_pts, P @ axis, (0.0, float(s_pts.max())),
+                          float(np.clip(s_apex, 0.0, s_pts.max())), P, N, s_nodes, med)

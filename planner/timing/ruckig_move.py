@@ -1,0 +1,73 @@
+"""Time-optimal, jerk-limited state-to-state moves with Ruckig (Community Version).
+
+Only state-to-state calls: no intermediate waypoints (those go to a cloud service in the
+Community Version). Chains of moves are built by the caller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kinematics.errors import SprayplanError
+from kinematics.limits import JointLimits
+from planner.timing.segment import Segment
+
+__all__ = ["RuckigMove", "ruckig_move"]
+
+
+class RuckigMove(Segment):
+    """A Ruckig trajectory between two joint states (spray off)."""
+
+    def __init__(self, trajectory, nq: int, area_id: int, kind: str) -> None:
+        self._traj = trajectory
+        self.nq = nq
+        self.duration = float(trajectory.duration)
+        self.spray_on = False
+        self.area_id = area_id
+        self.kind = kind
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, velocities, accelerations at local times ``t`` [s]."""
+        out = np.empty((3, len(t), self.nq))
+        for k, tk in enumerate(np.asarray(t, float)):
+            p, v, a = self._traj.at_time(float(tk))
+            out[0, k], out[1, k], out[2, k] = p, v, a
+        return out[0], out[1], out[2]
+
+    def position_extrema(self) -> tuple[np.ndarray, np.ndarray]:
+        """Least and greatest position of each joint over the move."""
+        ext = self._traj.position_extrema
+        return np.array([e.min for e in ext]), np.array([e.max for e in ext])
+
+
+def ruckig_move(limits: JointLimits, start: tuple, target: tuple, area_id: int = -1,
+                kind: str = "move", margin: float = 0.999) -> RuckigMove:
+    """Time-optimal move from ``start`` to ``target``, each ``(q, qd, qdd)``.
+
+    Uses ``margin`` times the velocity, acceleration and jerk limits so that sampled
+    finite differences stay inside them. Raises ``SprayplanError`` when Ruckig fails or the
+    move would leave the position limits.
+    """
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+    nq = len(limits.names)
+    otg = Ruckig(nq)
+    inp = InputParameter(nq)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = (list(map(float, v)) for v in start)
+    inp.target_position, inp.target_velocity, inp.target_acceleration = (list(map(float, v)) for v in target)
+    inp.max_velocity = list(limits.velocity * margin)
+    inp.max_acceleration = list(limits.acceleration * margin)
+    inp.max_jerk = list(limits.jerk * margin)
+    traj = Trajectory(nq)
+    try:
+        result = otg.calculate(inp, traj)
+    except RuntimeError as e:
+        raise SprayplanError(f"Ruckig rejected a {kind} move: {e}") from e
+    if result not in (Result.Working, Result.Finished):
+        raise SprayplanError(f"Ruckig could not time a {kind} move: {result}")
+    move = RuckigMove(traj, nq, area_id, kind)
+    lo, hi = move.position_extrema()
+    if np.any(lo < limits.lower - 1e-9) or np.any(hi > limits.upper + 1e-9):
+        raise SprayplanError(f"the {kind} move would leave the joint position limits "
+                             f"(extrema {lo.round(3).tolist()} .. {hi.round(3).tolist()})")
+    return move
