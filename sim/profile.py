@@ -142,17 +142,27 @@ class Profile:
     def offset(self, yz: np.ndarray) -> np.ndarray:
         """Signed distance of points (N, 2) from the design line [m].
 
-        > 0 outside (in the rock), < 0 inside the tunnel; measured to the nearest point of the line.
+        > 0 outside (in the rock), < 0 inside the tunnel; measured to the nearest point of
+        the line.
         """
+        return self.nearest(yz)[0]
+
+    def arclength(self, yz: np.ndarray) -> np.ndarray:
+        """Arc length s [m] of the design line's point nearest to each point (N, 2)."""
+        return self.nearest(yz)[1]
+
+    def nearest(self, yz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(signed offset (N,) [m] as ``offset``, arc length (N,) [m] of the nearest point)."""
         q = np.atleast_2d(np.asarray(yz, float))
         best = np.full(len(q), np.inf)
         signed = np.zeros(len(q))
+        s_best = np.zeros(len(q))
         for i, p in enumerate(self._pieces):
             if p[0] == "line":
                 p0, p1 = np.array(p[1]), np.array(p[2])
                 d = (p1 - p0) / self._lengths[i]
-                t = np.clip((q - p0) @ d, 0.0, self._lengths[i])
-                foot = p0 + t[:, None] * d
+                u = np.clip((q - p0) @ d, 0.0, self._lengths[i])
+                foot = p0 + u[:, None] * d
                 inward = np.array([d[1], -d[0]])
             else:
                 c, rad, a0, a1 = np.array(p[1]), p[2], p[3], p[4]
@@ -164,13 +174,15 @@ class Profile:
                 radial = np.c_[np.cos(ang), np.sin(ang)]
                 foot = c + rad * radial
                 inward = -radial
+                u = rad * np.abs(ang - a0)
             v = q - foot
             dist = np.linalg.norm(v, axis=1)
             sign = np.where(np.sum(v * inward, axis=-1) > 0, -1.0, 1.0)
             better = dist < best
             best = np.where(better, dist, best)
             signed = np.where(better, sign * dist, signed)
-        return signed
+            s_best = np.where(better, self._starts[i] + u, s_best)
+        return signed, s_best
 
 
 def design_profile(kind: str, width: float, wall_height: float) -> Profile:

@@ -81,7 +81,8 @@ def test_lidar_preset_and_override():
 
 
 def test_round_trip_and_replace():
-    s = load_scene({"seed": 4, "tunnel": {"profile": "horseshoe"}, "rig": {"scan_joints": [[0, 0.1, 8, 0, -1]]}})
+    s = load_scene({"seed": 4, "tunnel": {"profile": "horseshoe"},
+                    "rig": {"scan_joints": [[0, 0.1, 8, 0, -1]]}})
     again = load_scene(yaml.safe_load(s.to_yaml()))
     assert again == s
     r = s.replace(seed=9, **{"tunnel.width": 8.0})

@@ -51,7 +51,9 @@ def test_offset_of_a_point_pushed_along_the_normal_is_the_push(kind, frac, d):
     P = Profile(kind, 9.0, h)
     yz, n = P.evaluate(np.array([frac * P.length]))
     q = yz - d * n  # outward by d
-    assert P.offset(q)[0] == pytest.approx(d, abs=1e-9)
+    off, s = P.nearest(q)
+    assert off[0] == pytest.approx(d, abs=1e-9)
+    assert s[0] == pytest.approx(frac * P.length, abs=1e-9)
     if q[0, 1] > 0.6:
         assert analytic_offset(kind, 9.0, h, q)[0] == pytest.approx(d, abs=1e-9)
 

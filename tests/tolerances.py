@@ -27,5 +27,6 @@ TOL.update({  # sim (issue 3)
     "sim_projection_px": 1e-6,
     "sim_noise_sigmas": 3.0,
     "sim_float32_m": 1e-4,
+    "sim_mesh_chord_m": 1e-3,  # flat triangles inside curved arcs: grid^2 / (8 r) at 0.1 m, r > 1.25 m
     "sim_profile_m": 1e-9,
 })
