@@ -60,8 +60,11 @@ class Raycaster:
     def cast(self, origins: np.ndarray, directions: np.ndarray, boards=()) -> Hits:
         """First hits of rays from ``origins`` (N, 3) or (3,) along unit ``directions`` (N, 3)."""
         d = np.asarray(directions, np.float32)
-        o = np.broadcast_to(np.asarray(origins, np.float32), d.shape)
-        raw = self.cast_raw(np.concatenate([o, d], axis=1))
+        rays = np.empty((len(d), 6), np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = d
+        raw = self.cast_raw(rays)
+        o = rays[:, :3]
         t = raw["t_hit"]
         tri = raw["primitive_ids"].astype(np.int64)
         tri[~np.isfinite(t)] = -1
@@ -77,7 +80,8 @@ class Raycaster:
                 board[nearer] = k
                 uv[nearer] = buv[nearer]
                 normal[nearer] = b.normal_world
-        flip = np.einsum("ij,ij->i", normal, d) > 0
+        nt, dt = normal.T, d.T
+        flip = (nt[0] * dt[0] + nt[1] * dt[1] + nt[2] * dt[2]) > 0
         normal[flip] *= -1
         mat = self._materials[tri]
         inst = self._instances[tri]

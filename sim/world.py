@@ -55,6 +55,20 @@ class SimWorld:
                 self._scan_joints = default_scan_joints(self.scene, self.robot)
         return self._scan_joints
 
+    def random_joints(self, n: int, seed: int = 0, spread: float = 1.0) -> np.ndarray:
+        """``n`` boom poses (n, 5) scattered around the scan poses, within the joint limits.
+
+        Each is a scan pose plus uniform offsets of up to ``spread`` times (0.08 rad slew,
+        0.06 rad lift, 0.6 m telescope, pi wrist roll, 0.25 rad tilt): varied views of the
+        arches for detector training (images via ``image``), seeded by the scene seed and
+        ``seed``.
+        """
+        rng = self.rng(seed, 5)
+        base = np.array(self.scan_joints())
+        amp = spread * np.array([0.08, 0.06, 0.6, np.pi, 0.25])
+        q = base[rng.integers(0, len(base), n)] + rng.uniform(-1, 1, (n, 5)) * amp
+        return np.clip(q, self.robot.limits.lower, self.robot.limits.upper)
+
     def T_world(self, q: np.ndarray, frame: str) -> np.ndarray:
         """4x4 pose of a robot frame in ``world`` at joints ``q``."""
         return self.T_world_base @ self.robot.T_base_frame(q, frame)

@@ -175,3 +175,13 @@ def test_chessboard_seen_by_camera_and_lidar(worlds):
     assert on.sum() > 200
     p_board = np.linalg.solve(board.T_world_board, np.c_[scan.points_world()[on], np.ones(on.sum())].T).T
     assert np.abs(p_board[:, 2]).max() <= 3 * 0.03 + 1e-3
+
+
+def test_random_training_views_are_seeded_and_within_limits(worlds):
+    w = worlds["frontal"]
+    q = w.random_joints(6, seed=3)
+    assert q.shape == (6, 5) and np.array_equal(q, w.random_joints(6, seed=3))
+    assert not np.array_equal(q, w.random_joints(6, seed=4))
+    lim = w.robot.limits
+    assert np.all(q >= lim.lower) and np.all(q <= lim.upper)
+    assert sum(len(w.image(qi, 100 + i).boxes) > 0 for i, qi in enumerate(q)) >= 3

@@ -53,6 +53,7 @@ class CameraModel:
         self.dist = np.array(cfg.dist, float)
         self.min_box_pixels = min_box_pixels
         self._rays: np.ndarray | None = None
+        self._rays_t: np.ndarray | None = None
         self._vignette: np.ndarray | None = None
 
     def distort(self, xy: np.ndarray) -> np.ndarray:
@@ -107,6 +108,7 @@ class CameraModel:
             xy = self.undistort(np.c_[u.ravel(), v.ravel()].astype(float))
             d = np.c_[xy, np.ones(len(xy))]
             self._rays = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+            self._rays_t = np.ascontiguousarray(self._rays.T)
             cos = self._rays[:, 2]
             self._vignette = (1 - self.cfg.vignetting * (1 - cos ** 4) / max(1 - cos.min() ** 4, 1e-9)
                               ).astype(np.float32)
@@ -117,43 +119,52 @@ class CameraModel:
         """Render one image from pose ``T_world_camera`` (headlight at ``light_offset``)."""
         cfg = self.cfg
         T = np.asarray(T_world_camera, float)
-        rays_c = self.pixel_rays()
-        d = np.ascontiguousarray((T[:3, :3].astype(np.float32) @ rays_c.T).T)
+        self.pixel_rays()
+        d3 = T[:3, :3].astype(np.float32) @ self._rays_t  # (3, N) world ray directions
         o = T[:3, 3]
-        hits = raycaster.cast(o, d, boards)
+        hits = raycaster.cast(o, d3.T, boards)
         H, W = self.height, self.width
         t = hits.t
-        idx = np.flatnonzero(np.isfinite(t))
-        th = t[idx]
-        o32 = o.astype(np.float32)
-        p = o32 + d[idx] * th[:, None]
-        light = (o + T[:3, :3] @ np.asarray(cfg.light_offset, float)).astype(np.float32)
-        lv = light - p
-        dl2 = np.einsum("ij,ij->i", lv, lv)
+        hit = np.isfinite(t)
+        # dense over all pixels, components as rows (gathers and (N, 3) reductions cost more
+        # than the few misses): misses get t = 0, material NONE (255, zero albedo)
+        th = np.where(hit, t, np.float32(0.0))
+        p3 = d3 * th
+        p3 += o.astype(np.float32)[:, None]
+        lv = (o + T[:3, :3] @ np.asarray(cfg.light_offset, float)).astype(np.float32)[:, None] - p3
+        dl2 = lv[0] * lv[0] + lv[1] * lv[1] + lv[2] * lv[2]
+        np.maximum(dl2, np.float32(1e-6), out=dl2)
         dl = np.sqrt(dl2)
-        cos_i = np.maximum(np.einsum("ij,ij->i", hits.normal[idx], lv) / dl, 0.0)
-        mat = hits.material[idx]
-        tex = 1.0 + TEXTURE[mat] * _texture(p, texture_seed)
+        n3 = hits.normal.T
+        cos_i = (n3[0] * lv[0] + n3[1] * lv[1] + n3[2] * lv[2]) / dl
+        np.maximum(cos_i, np.float32(0.0), out=cos_i)
+        mat = hits.material
+        tex = _TEXTURE_256[mat] * _texture(p3, texture_seed)
+        tex += np.float32(1.0)
         irr = np.float32(cfg.light * D_REF ** 2) * cos_i / dl2 * tex + np.float32(0.02)
         beta = np.float32(0.25 * dust)  # [1/m] extinction of the dust cloud (dust 1: 12 m visibility)
+        glare = np.float32(GLARE * cfg.light)
         if beta > 0:
-            trans = np.exp(-beta * (th + dl))
-            air_hit = np.float32(GLARE * cfg.light) * (1 - np.exp(-beta * th))
+            irr *= np.exp(-beta * (th + dl))
+            air = np.where(hit, glare * (1 - np.exp(-beta * th)), glare)
         else:
-            trans, air_hit = np.float32(1.0), np.float32(0.0)
+            air = None
         channels = 3 if cfg.rgb else 1
-        albedo = ALBEDO_RGB[mat] if cfg.rgb else ALBEDO_RGB[mat].mean(axis=1, keepdims=True)
-        if len(boards):
-            on = hits.board[idx] >= 0
-            if on.any():
-                white = np.zeros(len(idx), bool)
-                for k, b in enumerate(boards):
-                    m = hits.board[idx] == k
-                    white[m] = b.is_white(hits.board_uv[idx][m])
-                albedo = np.where(on[:, None], np.where(white[:, None], 0.85, 0.04), albedo)
-        val = np.full((H * W, channels), GLARE * cfg.light if beta > 0 else 0.0, np.float32)
-        val[idx] = (albedo * (irr * trans)[:, None] + np.asarray(air_hit).reshape(-1, 1)
-                    ).astype(np.float32)
+        if len(boards) and np.any(hits.board >= 0):
+            albedo = (_ALBEDO_256[mat] if cfg.rgb else _GREY_256[mat][:, None]).copy()
+            white = np.zeros(len(t), bool)
+            for k, b in enumerate(boards):
+                m = hits.board == k
+                white[m] = b.is_white(hits.board_uv[m])
+            on = hits.board >= 0
+            albedo[on] = np.where(white[on, None], np.float32(0.85), np.float32(0.04))
+            val = albedo * irr[:, None]
+        elif cfg.rgb:
+            val = _ALBEDO_256[mat] * irr[:, None]
+        else:
+            val = (_GREY_256[mat] * irr)[:, None]
+        if air is not None:
+            val += air[:, None]
         val *= self._vignette[:, None]
         # gamma 1/2.2 and shot noise (std noise * sqrt(level)) through 4096-level tables
         q = np.clip(val * np.float32(4095.0), 0, 4095).astype(np.int16)
@@ -170,6 +181,11 @@ class CameraModel:
         return CameraImage(img, material, instance, boxes, owners, depth, T)
 
 
+_ALBEDO_256 = np.zeros((256, 3), np.float32)  # indexed by material, NONE (255) -> 0
+_ALBEDO_256[: len(ALBEDO_RGB)] = ALBEDO_RGB
+_GREY_256 = _ALBEDO_256.mean(axis=1)
+_TEXTURE_256 = np.zeros(256, np.float32)
+_TEXTURE_256[: len(TEXTURE)] = TEXTURE
 _GAMMA = (np.linspace(0.0, 1.0, 4096) ** (1 / 2.2) * 255.0).astype(np.float32)
 _SQRT_GAMMA = np.sqrt(_GAMMA / 255.0).astype(np.float32)
 TEXEL = 0.012  # [m] texture map resolution; the map repeats every 1024 texels (12.3 m)
@@ -191,15 +207,15 @@ def _texture_map(seed: int) -> np.ndarray:
     return (out / (3 * out.std())).astype(np.float32)
 
 
-def _texture(p: np.ndarray, seed: int) -> np.ndarray:
-    """Procedural texture in about [-1, 1] at world points (N, 3).
+def _texture(p3: np.ndarray, seed: int) -> np.ndarray:
+    """Procedural texture in about [-1, 1] at world points given as rows (3, N).
 
     The noise map laid along x and along y + z (so walls and crown both carry it).
     """
     tex = _texture_map(seed)
     inv = np.float32(1.0 / TEXEL)
-    u = (p[:, 0] * inv).astype(np.int32) & 1023
-    v = ((p[:, 1] + p[:, 2]) * inv).astype(np.int32) & 1023
+    u = (p3[0] * inv).astype(np.int32) & 1023
+    v = ((p3[1] + p3[2]) * inv).astype(np.int32) & 1023
     return tex[v, u]
 
 
