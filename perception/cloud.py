@@ -46,13 +46,28 @@ class PointCloud:
             if len(v) != len(self.points):
                 raise BadInput(f"field {name}", f"expected {len(self.points)} rows, got {len(v)}")
 
+    @classmethod
+    def _fresh(cls, points: np.ndarray, fields: dict[str, np.ndarray], frame: str) -> PointCloud:
+        """Wrap arrays this module just made (no copies; they are frozen in place)."""
+        obj = object.__new__(cls)
+        for a in (points, *fields.values()):
+            a.flags.writeable = False
+        object.__setattr__(obj, "points", points)
+        object.__setattr__(obj, "fields", fields)
+        object.__setattr__(obj, "frame", frame)
+        obj.validate()
+        return obj
+
     def __len__(self) -> int:
         return len(self.points)
 
     def select(self, mask_or_index: np.ndarray) -> PointCloud:
         """The subset given by a boolean mask or an index array, fields kept."""
-        return PointCloud(self.points[mask_or_index],
-                          {k: v[mask_or_index] for k, v in self.fields.items()}, self.frame)
+        idx = np.asarray(mask_or_index)
+        if idx.dtype == bool:
+            idx = np.flatnonzero(idx)
+        return PointCloud._fresh(self.points.take(idx, axis=0),
+                                 {k: v.take(idx, axis=0) for k, v in self.fields.items()}, self.frame)
 
     def transformed(self, T_new_old: np.ndarray, frame: str) -> PointCloud:
         """The same points mapped by the 4x4 ``T_new_old`` into ``frame``."""

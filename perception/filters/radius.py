@@ -10,6 +10,7 @@ from scipy.spatial import cKDTree
 from kinematics.errors import BadInput
 from perception.cloud import PointCloud
 from perception.filters.base import Filter
+from perception.kdtree import workers_for
 
 __all__ = ["RadiusOutlier"]
 
@@ -37,6 +38,9 @@ class RadiusOutlier(Filter):
         """More than k other points within radius."""
         if len(cloud) == 0:
             return np.zeros(0, dtype=bool)
+        # more than k others within r  <=>  the (k + 2)-th nearest point (self first) is within r;
+        # a bounded k-NN query stops early where a ball count would visit every neighbour
         tree = cKDTree(cloud.points)
-        counts = tree.query_ball_point(cloud.points, self.radius, return_length=True, workers=-1)
-        return (np.asarray(counts) - 1) > self.k
+        d, _ = tree.query(cloud.points, k=self.k + 2, distance_upper_bound=self.radius,
+                          workers=workers_for(len(cloud), self.k + 2))
+        return np.isfinite(d[:, -1])

@@ -10,6 +10,7 @@ from scipy.spatial import cKDTree
 from kinematics.errors import BadInput
 from perception.cloud import PointCloud
 from perception.filters.base import Filter
+from perception.kdtree import workers_for
 
 __all__ = ["StatisticalOutlier", "mean_neighbour_distance"]
 
@@ -17,7 +18,7 @@ __all__ = ["StatisticalOutlier", "mean_neighbour_distance"]
 def mean_neighbour_distance(points: np.ndarray, n: int) -> np.ndarray:
     """d_i = (1/n) sum_j |p_i - p_ij| over the n nearest other points [m], shape (N,)."""
     tree = cKDTree(points)
-    dist, _ = tree.query(points, k=n + 1, workers=-1)
+    dist, _ = tree.query(points, k=n + 1, workers=workers_for(len(points), n + 1))
     return dist[:, 1:].mean(axis=1)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from kinematics.errors import BadInput
 from perception.cloud import PointCloud
-from perception.filters.voxel import VoxelDownsample
+from perception.filters.voxel import VoxelDownsample, voxel_keys
 from perception.registration.icp import IcpConfig, IcpResult, PlaneTarget, point_to_plane_icp
 from perception.registration.normals import estimate_normals
 
@@ -100,16 +100,22 @@ class GrowingModel:
         self._target: PlaneTarget | None = None
 
     def add(self, points_frame: np.ndarray, normals_frame: np.ndarray) -> None:
-        """Merge points [m] with their normals; normals averaged per voxel (sign-aligned)."""
-        pts = np.vstack([self.points, points_frame])
+        """Merge points [m] with their normals: per voxel the centroid and the mean normal.
+
+        Signs are aligned first; the sign of a normal carries no meaning in point-to-plane ICP.
+        """
         nrm = np.vstack([self.normals, normals_frame])
-        flip = nrm @ np.array([0.577, 0.577, 0.577]) < 0  # consistent sign before averaging
-        nrm[flip] *= -1
-        cloud = PointCloud(pts, {"nx": nrm[:, 0], "ny": nrm[:, 1], "nz": nrm[:, 2]})
-        down = self.voxel.apply(cloud).cloud
-        n = np.stack([down.fields["nx"], down.fields["ny"], down.fields["nz"]], axis=1)
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-        self.points, self.normals = down.points, n
+        nrm[nrm @ np.array([0.577, 0.577, 0.577]) < 0] *= -1
+        both = np.hstack([np.vstack([self.points, points_frame]), nrm])
+        keys = voxel_keys(both[:, :3], self.voxel.size)
+        order = np.argsort(keys)
+        k = keys[order]
+        starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+        counts = np.diff(np.r_[starts, len(k)])
+        sums = np.add.reduceat(both[order], starts, axis=0)
+        n = sums[:, 3:]
+        self.points = sums[:, :3] / counts[:, None]
+        self.normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         self._target = None
 
     @property

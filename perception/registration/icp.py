@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from kinematics.errors import BadInput
+from perception.kdtree import workers_for
 
 __all__ = ["IcpConfig", "IcpResult", "PlaneTarget", "point_to_plane_icp"]
 
@@ -31,7 +32,7 @@ class IcpConfig:
         degeneracy_threshold: eigenvalue of the normalised 6 x 6 information below which a
             direction counts as unconstrained (0.005: a featureless tunnel gives < 0.001 along
             its axis, one with steel arches or overbreak relief > 0.01).
-        tolerance: [m] stop when the step (translation and scaled rotation) is below it.
+        tolerance: [m] stop when the step (translation and scaled rotation) is below it (0.1 mm).
         huber: [m] Huber threshold of the residuals (floor; raised to 1.5 x the residuals' MAD).
 
     """
@@ -39,7 +40,7 @@ class IcpConfig:
     max_iterations: int = 30
     max_correspondence: float = 0.5
     degeneracy_threshold: float = 0.005
-    tolerance: float = 1e-5
+    tolerance: float = 1e-4
     huber: float = 0.01
 
     def validate(self) -> None:
@@ -78,8 +79,9 @@ class IcpResult:
     Attributes:
         T: 4x4 transform target <- source found.
         iterations: Gauss-Newton steps taken.
-        rmse: [m] RMS point-to-plane residual of the inlier pairs at the end.
-        fitness: share of source points with a pair within ``max_correspondence``.
+        rmse: [m] RMS point-to-plane residual of the inlier pairs (within 3 Huber widths) at
+            the last iteration.
+        fitness: share of source points with a pair within ``max_correspondence`` there.
         eigenvalues: (6,) of the normalised information matrix, ascending.
         degenerate: (k, 6) unit directions (translation [m], rotation x L [m]) in the target
             frame where the prior was kept; empty when the problem is well constrained.
@@ -126,7 +128,6 @@ def point_to_plane_icp(source: np.ndarray, target: PlaneTarget, T_init: np.ndarr
         raise BadInput("source", f"expected (N >= 6, 3) points, got {src.shape}")
     if T.shape != (4, 4):
         raise BadInput("T_init", f"expected shape (4, 4), got {T.shape}")
-    info = np.zeros((6, 6))
     good = np.ones(6, dtype=bool)
     V = np.eye(6)
     lam = np.zeros(6)
@@ -134,10 +135,12 @@ def point_to_plane_icp(source: np.ndarray, target: PlaneTarget, T_init: np.ndarr
     it = 0
     for it in range(1, config.max_iterations + 1):  # noqa: B007 (it is reported)
         p = src @ T[:3, :3].T + T[:3, 3]
-        d, j = target.tree.query(p, distance_upper_bound=config.max_correspondence, workers=-1)
+        d, j = target.tree.query(p, distance_upper_bound=config.max_correspondence,
+                                 workers=workers_for(len(p)))
         ok = np.isfinite(d)
-        if ok.sum() < 6:
-            raise BadInput("source", f"only {int(ok.sum())} of {len(src)} points within "
+        n_ok = int(ok.sum())
+        if n_ok < 6:
+            raise BadInput("source", f"only {n_ok} of {len(src)} points within "
                                      f"{config.max_correspondence} m of the target: the prior is too far off")
         p, q, n = p[ok], target.points[j[ok]], target.normals[j[ok]]
         c = p.mean(axis=0)
@@ -164,14 +167,12 @@ def point_to_plane_icp(source: np.ndarray, target: PlaneTarget, T_init: np.ndarr
         T = dT @ T
         if np.linalg.norm(step_s) < config.tolerance:
             break
-    p = src @ T[:3, :3].T + T[:3, 3]
-    d, j = target.tree.query(p, distance_upper_bound=config.max_correspondence, workers=-1)
-    ok = np.isfinite(d)
-    r = np.einsum("ij,ij->i", p[ok] - target.points[j[ok]], target.normals[j[ok]])
-    inl = np.abs(r) < 3 * max(config.huber, 1.4826 * float(np.median(np.abs(r)))) if len(r) else r
-    rmse = float(np.sqrt(np.mean(r[inl] ** 2))) if len(r) else float("nan")
+    # figures of the last linearisation (the last step is below tolerance, or the last allowed)
+    inl = np.abs(r) < 3 * delta
+    rmse = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("nan")
+    fitness = float(n_ok) / len(src)
     deg = V[:, ~good].T
     trans = deg[:, :3]
     norms = np.linalg.norm(trans, axis=1)
     dtrans = trans[norms > 0.5] / norms[norms > 0.5, None]
-    return IcpResult(T, it, rmse, float(ok.mean()), lam, deg, dtrans, L)
+    return IcpResult(T, it, rmse, fitness, lam, deg, dtrans, L)

@@ -68,7 +68,7 @@ def reconstruct_mesh(cloud: PointCloud, inside: np.ndarray | None = None,
         raise BadInput("cloud", f"need at least 10 points to mesh, got {len(pts)}")
     tree = cKDTree(pts)
     spacing = float(tree.query(pts, k=2, workers=-1)[0][:, 1].mean())
-    nrm = estimate_normals(pts, normal_k, tree)
+    nrm = estimate_normals(pts, normal_k)
     nrm = orient_normals_towards(pts, nrm, pts.mean(axis=0) if inside is None else inside)
     try:
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(pts)))
