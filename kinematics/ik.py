@@ -81,7 +81,7 @@ class NozzleIK:
     def __init__(self, robot: Robot, tool: str | None = None,
                  tool_axis: Sequence[float] = (0.0, 0.0, 1.0), position_tol: float = 1e-4,
                  axis_tol: float = 1e-4, max_iterations: int = 60, restarts: int = 48,
-                 seed: int = 0) -> None:
+                 seed: int = 0, limit_margin: float = 0.0) -> None:
         import placo
 
         self.robot = robot
@@ -96,6 +96,14 @@ class NozzleIK:
         except Exception as e:  # placo raises RuntimeError with its parser's message
             raise BadInput(robot.urdf_path, f"placo cannot load the URDF: {e}") from e
         self._q_index = np.array([self._wrapper.get_joint_offset(n) for n in robot.joint_names])
+        if not 0.0 <= limit_margin <= 0.2:
+            raise BadInput("limit_margin", f"must be in [0, 0.2], got {limit_margin}")
+        lim = robot.limits
+        m = limit_margin * (lim.upper - lim.lower)
+        self.lower, self.upper = lim.lower + m, lim.upper - m
+        if limit_margin > 0:
+            for name, lo, hi in zip(robot.joint_names, self.lower, self.upper, strict=True):
+                self._wrapper.set_joint_limits(name, float(lo), float(hi))
         self._solver = placo.KinematicsSolver(self._wrapper)
         self._solver.mask_fbase(True)
         self._solver.enable_joint_limits(True)
@@ -107,9 +115,8 @@ class NozzleIK:
         self._axis_task.configure("axis", "soft", 1.0)
         self._solver.add_regularization_task(1e-8)
         rng = np.random.default_rng(seed)
-        lim = robot.limits
         # Restart seeds: the middle of the range, then seeded uniform draws.
-        self._seeds = [robot.neutral()] + [rng.uniform(lim.lower, lim.upper)
+        self._seeds = [robot.neutral()] + [rng.uniform(self.lower, self.upper)
                                            for _ in range(int(restarts))]
 
     # -- placo state ----------------------------------------------------------------
@@ -143,8 +150,7 @@ class NozzleIK:
             e_p, e_a = new_p, new_a
             if stalled:
                 break
-        lim = self.robot.limits
-        q = np.minimum(np.maximum(self._get_q(), lim.lower), lim.upper)
+        q = np.minimum(np.maximum(self._get_q(), self.lower), self.upper)
         return q, e_p, e_a, it
 
     # -- public ---------------------------------------------------------------------
@@ -169,7 +175,7 @@ class NozzleIK:
         a = _unit(axis, "axis")
         self._pos_task.target_world = p
         self._axis_task.targetAxis_world = a
-        starts = [self.robot.clamp(q0)] if q0 is not None else []
+        starts = [np.clip(self.robot.check_q(q0, "q0"), self.lower, self.upper)] if q0 is not None else []
         if restarts is True:
             starts += self._seeds
         else:
@@ -178,8 +184,7 @@ class NozzleIK:
         chosen: IKResult | None = None
         chosen_margin = -np.inf
         total = 0
-        lim = self.robot.limits
-        span = np.maximum(lim.upper - lim.lower, 1e-12)
+        span = np.maximum(self.upper - self.lower, 1e-12)
         for start in starts:
             q, e_p, e_a, it = self._iterate(p, a, start)
             total += it
@@ -188,7 +193,7 @@ class NozzleIK:
             if e_p <= self.position_tol and e_a <= self.axis_tol:
                 if pick == "first":
                     return IKResult(q, e_p, e_a, total)
-                margin = float(np.min(np.minimum(q - lim.lower, lim.upper - q) / span))
+                margin = float(np.min(np.minimum(q - self.lower, self.upper - q) / span))
                 if margin > chosen_margin:
                     chosen, chosen_margin = IKResult(q, e_p, e_a, 0), margin
         if chosen is not None:
@@ -230,14 +235,13 @@ class NozzleIK:
             raise Unreachable({"index": 0}, (ep[0], ea[0]),
                               "the first target needs a joint jump from q0 above max_jump")
         A = A / np.linalg.norm(A, axis=1, keepdims=True)
-        lim = self.robot.limits
         q_prev2 = q_prev
         for i in range(1, n):
             self._pos_task.target_world = P[i]
             self._axis_task.targetAxis_world = A[i]
             # First-order predictor: on an evenly spaced path the joints move on, so the
             # extrapolated start usually converges in one QP step instead of two.
-            guess = np.minimum(np.maximum(2.0 * q_prev - q_prev2, lim.lower), lim.upper)
+            guess = np.minimum(np.maximum(2.0 * q_prev - q_prev2, self.lower), self.upper)
             q, e_p, e_a, _ = self._iterate(P[i], A[i], guess)
             if not (e_p <= self.position_tol and e_a <= self.axis_tol) and i > 1:
                 q, e_p, e_a, _ = self._iterate(P[i], A[i], q_prev)

@@ -37,7 +37,7 @@ class BayReport:
         area_id: the bay.
         area_m2: the bay's lining area [m^2]: profile length x (arch-to-arch width plus half
             of each arch's flange, which the lines run over), so that bays tile the lining.
-        lower_bound_s: physical least spray time [s].
+        lower_bound_s: physical least spray time of the reachable part of the bay [s].
         time_s: trajectory time spent on this bay, moves into it included [s].
         spray_time_s: spray-on time [s].
         efficiency: lower_bound_s / time_s.
@@ -222,14 +222,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             raise BadInput(f"spray area {a.id}", f"must be in the robot's base frame "
                            f"{robot.base!r}, got {a.frame!r}")
     lim = robot.limits
-    ik = NozzleIK(robot, position_tol=1e-6, axis_tol=1e-6)
+    # 1.5 % of each range stays free at both ends: room to brake and turn within the limits.
+    ik = NozzleIK(robot, position_tol=1e-6, axis_tol=1e-6, limit_margin=0.015)
     if home is None:
         home = robot.neutral()
         for i, pr in enumerate(robot.prismatic):
             if pr:
                 home[i] = lim.lower[i]
                 break
-    home = robot.clamp(home)
+    home = np.clip(robot.clamp(home), ik.lower, ik.upper)
     mount = robot.T_base_frame(robot.neutral(), robot.frames[1] if len(robot.frames) > 1
                                else robot.base)[:3, 3]
     if "boom_mount" in robot.frames:
@@ -251,11 +252,13 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     state = (home, np.zeros(robot.nq), np.zeros(robot.nq))
     q_prev: np.ndarray | None = home
     done = 0
-    tilts = [0.0, math.radians(params.max_angle_deg) / 2, math.radians(params.max_angle_deg)]
+    # Lean at most 90 % of the allowed angle: the verifier measures against its own smoothed normal.
+    tilts = [0.0, 0.45 * math.radians(params.max_angle_deg), 0.9 * math.radians(params.max_angle_deg)]
     for area, surf, _ax, passes, area_m2 in plans:
         t_embed = 0.0
         speeds: dict[int, float] = {}
         unreachable = []
+        limit_skips: list[str] = []
         slowed = []
         max_tilt = 0.0
         n_pass = 0
@@ -288,8 +291,13 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 if seg.speed < speed - 1e-9:
                     slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
                 first_move = not segments
-                move = ruckig_move(lim, state, seg.start_state(), -1 if first_move else area.id,
-                                   "approach" if first_move else "between passes")
+                try:
+                    move = ruckig_move(lim, state, seg.start_state(), -1 if first_move else area.id,
+                                       "approach" if first_move else "between passes")
+                except SprayplanError as e:  # the move would cross a joint limit: skip the run
+                    mask[s0:s1] = False
+                    limit_skips.append(str(e))
+                    continue
                 segments += [move, seg]
                 if sp.kind == "embed":
                     t_embed += seg.duration
@@ -319,7 +327,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         bay_segments = segments[first_seg:]
         t_bay = sum(s.duration for s in bay_segments)
         t_spray = sum(s.duration for s in bay_segments if s.spray_on)
-        lb = params.lower_bound_s(area_m2)
+        # The lower bound counts what is sprayed: the bay less its unreachable parts.
+        lost = min(sum(u["area_m2"] for u in unreachable), area_m2)
+        lb = params.lower_bound_s(area_m2 - lost)
         suggestion = ""
         if skipped_pts:
             suggestion = _suggest_rig_shift(ik, np.concatenate(skipped_pts), np.concatenate(skipped_nrm),

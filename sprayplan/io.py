@@ -15,6 +15,9 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -32,6 +35,11 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"))
 
 
-def write_json_atomic(path: str | Path, obj: object) -> Path:
-    """JSON (UTF-8, indented), atomically; NaN is refused rather than written as invalid JSON."""
-    return write_text_atomic(path, json.dumps(obj, indent=1, allow_nan=False) + "\n")
+def write_json_atomic(path: str | Path, obj: object, compact: bool = False) -> Path:
+    """JSON (UTF-8), atomically; NaN is refused rather than written as invalid JSON.
+
+    ``compact`` drops indentation and spaces (for large sample arrays).
+    """
+    text = (json.dumps(obj, separators=(",", ":"), allow_nan=False) if compact
+            else json.dumps(obj, indent=1, allow_nan=False))
+    return write_text_atomic(path, text + "\n")

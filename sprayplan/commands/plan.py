@@ -1,0 +1,172 @@
+"""``sprayplan plan``: spray areas (or any surface) to a verified joint trajectory."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from kinematics.errors import BadInput
+from sprayplan.commands.robot import add_robot_args, load_from_args
+
+__all__ = ["add_parser", "add_spray_args", "load_surface", "run", "spray_params_from_args"]
+
+SPRAY_FLAGS = {  # flag -> SprayParams key
+    "--standoff": "standoff", "--target-thickness": "target_thickness",
+    "--flow-rate": "flow_rate_m3_h", "--rebound": "rebound", "--sigma-ref": "sigma_ref",
+    "--layer-max": "layer_max", "--max-angle-deg": "max_angle_deg",
+    "--spacing-factor": "spacing_factor", "--dt": "dt",
+}
+
+
+def add_spray_args(p: argparse.ArgumentParser) -> None:
+    """``--scene`` and the spray overrides shared by plan and demo."""
+    p.add_argument("--scene", type=Path, default=None,
+                   help="scene YAML whose spray: block gives the defaults")
+    g = p.add_argument_group("spray parameters (override the scene's spray: block)")
+    helps = {"standoff": "[m] (1.5)", "target_thickness": "[m] (0.10)", "flow_rate_m3_h": "[m3/h] (10)",
+             "rebound": "share lost (0.10)", "sigma_ref": "footprint std at the standoff [m] (0.15)",
+             "layer_max": "thickest layer [m] (0.07)", "max_angle_deg": "off the normal [deg] (10)",
+             "spacing_factor": "line spacing / sigma_ref (2.5)", "dt": "sample period [s] (0.02)"}
+    for flag, key in SPRAY_FLAGS.items():
+        g.add_argument(flag, dest=key, type=float, default=None, help=helps[key])
+
+
+def spray_params_from_args(args: argparse.Namespace):
+    """SprayParams from the scene's spray block and the command-line overrides."""
+    from dataclasses import asdict
+
+    from planner.params import SprayParams
+
+    base: dict = {}
+    if getattr(args, "scene", None) is not None:
+        from sim.scene import load_scene
+
+        base = asdict(load_scene(args.scene).spray)
+    for key in SPRAY_FLAGS.values():
+        v = getattr(args, key, None)
+        if v is not None:
+            base[key] = v
+    return SprayParams.from_dict(base, source="spray parameters")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        "plan", help="plan spray areas into a joint trajectory (trajectory.json)",
+        description="Plan raster spray passes across each bay, solve the boom's IK along them and "
+                    "time them into a jerk-limited trajectory. Input: spray_areas.json (base_link), "
+                    "or --surface PLY/PCD in the robot's base frame with optional --arches.")
+    p.add_argument("areas", nargs="?", type=Path, help="spray_areas.json from `sprayplan perceive`")
+    p.add_argument("--surface", type=Path, help="any surface cloud (PLY, PCD, XYZ) in the robot's base frame")
+    p.add_argument("--arches", default=None, metavar="X1,X2,...",
+                   help="arch positions along base_link x [m]: one area per pair of neighbours")
+    p.add_argument("--out", type=Path, required=True, help="trajectory.json to write")
+    p.add_argument("--csv", type=Path, default=None, help="also write the trajectory as CSV")
+    add_robot_args(p)
+    add_spray_args(p)
+    p.set_defaults(run=run)
+
+
+def load_surface(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Points and normals of a surface file; normals estimated (toward the origin) if absent."""
+    from perception.io import load_cloud
+
+    cloud = load_cloud(path, frame="base")
+    P = cloud.points
+    if len(P) < 50:
+        raise BadInput(path, f"a surface needs at least 50 points, got {len(P)}")
+    f = cloud.fields
+    if all(k in f for k in ("nx", "ny", "nz")):
+        N = np.c_[f["nx"], f["ny"], f["nz"]].astype(float)
+        ok = np.linalg.norm(N, axis=1) > 1e-6
+        P, N = P[ok], N[ok]
+    else:
+        import open3d as o3d
+
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
+        spacing = float(np.median(np.asarray(pc.compute_nearest_neighbor_distance())))
+        pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=max(10 * spacing, 0.05), max_nn=30))
+        N = np.asarray(pc.normals)
+    N = N / np.linalg.norm(N, axis=1, keepdims=True)
+    N[np.sum(N * -P, axis=1) < 0] *= -1  # toward the robot base
+    return P, N
+
+
+def _areas_from_args(args: argparse.Namespace, robot) -> list:
+    from perception.area import areas_from_json
+    from planner.plan import area_from_surface
+
+    if args.surface is not None:
+        if args.areas is not None:
+            raise BadInput("plan", "give either AREAS_FILE or --surface, not both")
+        P, N = load_surface(args.surface)
+        if args.arches:
+            try:
+                xs = sorted(float(v) for v in args.arches.split(","))
+            except ValueError:
+                raise BadInput("--arches", f"expected comma-separated metres, got {args.arches!r}") from None
+            if len(xs) < 2:
+                raise BadInput("--arches", "need at least two arch positions")
+            areas = []
+            for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True)):
+                areas.append(area_from_surface(P, N, k, (a, b)))
+            areas = [type(a)(a.id, a.points, a.normals, a.arch_x, a.arch_planes, a.score, robot.base)
+                     for a in areas]
+            return areas
+        a = area_from_surface(P, N, 0)
+        return [type(a)(a.id, a.points, a.normals, a.arch_x, a.arch_planes, a.score, robot.base)]
+    if args.areas is None:
+        raise BadInput("plan", "give AREAS_FILE or --surface FILE")
+    try:
+        obj = json.loads(Path(args.areas).read_text())
+    except FileNotFoundError:
+        raise BadInput(args.areas, "no such file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise BadInput(args.areas, f"not JSON: {e}") from e
+    return areas_from_json(obj, str(args.areas))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
+    from planner.plan import plan_areas
+    from planner.verify import verify
+    from sprayplan.io import write_json_atomic, write_text_atomic
+    from sprayplan.progress import ProgressBar
+
+    params = spray_params_from_args(args)
+    robot = load_from_args(args)
+    areas = _areas_from_args(args, robot)
+    t0 = time.perf_counter()
+    bar = ProgressBar("planning passes")
+    try:
+        result = plan_areas(areas, robot, params, on_progress=bar.update)
+    finally:
+        bar.close()
+    t_plan = time.perf_counter() - t0
+    pts = np.concatenate([a.points for a in areas])
+    nrm = np.concatenate([a.normals for a in areas])
+    rep = verify(result.trajectory, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
+                 keep_off=params.keep_off, geometry_stride=2)
+    write_json_atomic(args.out, result.trajectory.to_json(), compact=True)
+    report = {"plan_time_s": round(t_plan, 3), "total_time_s": result.total_time_s,
+              "efficiency": round(result.efficiency, 4), "bays": [b.as_dict() for b in result.bays],
+              "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst},
+              "spray": params.as_dict()}
+    report_path = args.out.with_name(args.out.stem + "_report.json")
+    write_json_atomic(report_path, report)
+    if args.csv:
+        write_text_atomic(args.csv, result.trajectory.to_csv())
+    print(f"planned {len(areas)} area(s) in {t_plan:.2f} s: {result.total_time_s:.1f} s of trajectory, "
+          f"efficiency {result.efficiency:.3f}")
+    print(f"{'bay':>4}{'area m2':>9}{'lower s':>9}{'time s':>9}{'eff':>7}{'passes':>8}  unreachable")
+    for b in result.bays:
+        un = sum(u["area_m2"] for u in b.unreachable)
+        print(f"{b.area_id:>4}{b.area_m2:>9.2f}{b.lower_bound_s:>9.1f}{b.time_s:>9.1f}{b.efficiency:>7.3f}"
+              f"{b.passes:>8}  {un:.2f} m2 {b.suggestion}")
+    print(rep.summary())
+    print(f"wrote {args.out} and {report_path}")
+    return 0 if rep.ok else 1

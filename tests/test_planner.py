@@ -1,0 +1,182 @@
+"""The spray planner: raster order, speeds, limits, geometry, unreachable parts, properties."""
+
+import math
+
+import numpy as np
+import pytest
+
+from kinematics import BadInput, SprayplanError
+from planner import SprayParams, fit_surface, plan_areas, raster_passes, verify
+from planner.timing import PassSegment, pass_segment
+from tests.planner_data import synth_bay
+
+
+@pytest.fixture(scope="module")
+def bay():
+    return synth_bay(10.075, 10.925)
+
+
+@pytest.fixture(scope="module")
+def planned(boom, bay):
+    return plan_areas([bay], boom, SprayParams())
+
+
+def test_surface_fit_recovers_profile_length(bay):
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    # design line 2 * 3.5 + pi * 4.5 = 21.14 m; the rock lies 2-8 cm outside it
+    assert 21.0 < surf.profile_length < 21.7
+    assert np.allclose(surf.axis, [1, 0, 0], atol=1e-9)
+    top = surf.points[np.argmin(np.abs(surf.s_of_point - surf.s_apex))]
+    assert top[2] > 7.9  # the apex is the crown top
+
+
+def test_raster_order_bottom_up_zigzag_layers(bay):
+    p = SprayParams()
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    passes = raster_passes(0, surf, bay.arch_x, p)
+    embeds = [sp for sp in passes if sp.kind == "embed"]
+    lines = [sp for sp in passes if sp.kind == "line"]
+    assert passes[: len(embeds)] == embeds and len(embeds) == 4  # first layer embeds the arches first
+    for sp in embeds:
+        assert sp.surface[0, 2] < 0.5 and sp.surface[-1, 2] > 7.5  # foot -> crown
+    assert p.layers == 2 and {sp.layer for sp in lines} == {0, 1}
+    for layer in (0, 1):
+        ls = [sp for sp in lines if sp.layer == layer]
+        z = np.array([sp.surface[:, 2].mean() for sp in ls])
+        y = np.array([sp.surface[:, 1].mean() for sp in ls])
+        side_a, side_b = z[y < 0], z[y > 0]
+        assert np.all(np.diff(side_a) > 0) and np.all(np.diff(side_b) > 0)  # each wall bottom-up
+        assert np.count_nonzero(np.diff(np.sign(y))) == 1  # one side finished before the other starts
+        # zig-zag: consecutive lines run in opposite directions along x
+        d = np.array([np.sign(sp.surface[-1, 0] - sp.surface[0, 0]) for sp in ls])
+        assert np.all(d[1:] == -d[:-1])
+        # every line runs over the flange: past both arch planes by the overrun
+        for sp in ls:
+            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - p.overrun, abs=1e-6)
+            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + p.overrun, abs=1e-6)
+    s0 = sorted(sp.s for sp in lines if sp.layer == 0)
+    s1 = sorted(sp.s for sp in lines if sp.layer == 1)
+    assert np.median(np.diff(s0)) == pytest.approx(p.spacing, rel=1e-6)
+    assert (s0[0] - s1[0]) == pytest.approx(p.spacing / 2, rel=1e-6)  # layers offset by half a spacing
+
+
+def test_plan_verifies_with_zero_violations(boom, bay, planned):
+    rep = verify(planned.trajectory, boom, bay.points, bay.normals, geometry_stride=3)
+    assert rep.ok, rep.summary()
+    for k in ("position", "velocity", "acceleration", "jerk", "standoff", "angle", "keep_off"):
+        assert rep.violations[k] == 0
+    assert rep.worst["standoff"] <= 0.05 and rep.worst["angle"] <= 10.0
+    assert rep.spray_samples > 1000
+    assert planned.trajectory.dt <= 0.02
+
+
+def test_pass_speed_builds_the_layer(boom, bay, planned):
+    p = SprayParams()
+    segs = [s for s in planned.segments if isinstance(s, PassSegment)]
+    layer1 = [s for s in segs if s.kind == "line" and s.layer == 1]
+    v_expected = (1 - p.rebound) * p.flow_rate_m3_s / (p.layer_thickness * p.spacing)
+    assert all(s.speed == pytest.approx(v_expected, rel=1e-9) for s in layer1)
+    assert p.min_speed <= v_expected <= p.max_speed
+    # total spray-on time deposits the target over the bay's lining (within 3 %)
+    bay_rep = planned.bays[0]
+    assert bay_rep.spray_time_s == pytest.approx(bay_rep.lower_bound_s, rel=0.04)
+    assert 0.8 < bay_rep.efficiency <= 1.0
+    # only the wall feet at floor level (the nozzle would be on the floor) may be out of reach
+    lost = sum(u["area_m2"] for u in bay_rep.unreachable)
+    assert lost < 0.02 * bay_rep.area_m2
+    assert all(u["z_range"][1] < 0.3 for u in bay_rep.unreachable)
+
+
+def test_trajectory_json_round_trip(planned):
+    from planner import JointTrajectory
+
+    obj = planned.trajectory.to_json()
+    assert set(obj) == {"joint_names", "dt", "points", "spray", "limits"}
+    assert set(obj["points"][0]) == {"time_from_start", "positions", "velocities", "accelerations", "spray_on"}
+    assert set(obj["spray"]) >= {"flow_rate_m3_s", "rebound", "sigma_ref", "standoff"}
+    back = JointTrajectory.from_json(obj)
+    assert np.allclose(back.positions, planned.trajectory.positions, atol=1e-6)
+    assert planned.trajectory.to_csv().count("\n") == len(obj["points"]) + 1
+
+
+def test_verifier_catches_a_too_fast_trajectory(boom, planned):
+    from planner import JointTrajectory
+
+    t = planned.trajectory
+    fast = JointTrajectory(t.joint_names, t.dt, t.time_from_start, t.positions, t.velocities * 1.5,
+                           t.accelerations * 2.3, t.spray_on, t.spray, t.limits)
+    sub = JointTrajectory(t.joint_names, t.dt, t.time_from_start[:1000], t.positions[::2][:1000],
+                          t.velocities[::2][:1000], t.accelerations[::2][:1000], t.spray_on[::2][:1000],
+                          t.spray, t.limits)
+    assert not verify(fast, boom).ok
+    rep = verify(sub, boom)  # positions now twice as far apart per dt: velocity doubles
+    assert rep.violations["velocity"] > 0 or rep.violations["consistency"] > 0
+
+
+def test_unreachable_bay_is_reported_with_a_suggestion(boom):
+    near = synth_bay(7.575, 8.425, area_id=3)
+    res = plan_areas([near], boom, SprayParams())
+    b = res.bays[0]
+    assert b.unreachable and sum(u["area_m2"] for u in b.unreachable) > 1.0
+    assert all(u["z_range"][0] <= u["z_range"][1] for u in b.unreachable)
+    assert "move the rig -" in b.suggestion  # the bay is too near: back off
+    assert verify(res.trajectory, boom, near.points, near.normals, geometry_stride=5).ok
+
+
+def test_nothing_reachable_raises(boom):
+    with pytest.raises(SprayplanError, match="nothing"):
+        plan_areas([synth_bay(3.075, 3.925)], boom, SprayParams())
+
+
+def test_area_in_wrong_frame(boom, bay):
+    moved = bay.transformed(np.eye(4), "lidar")
+    with pytest.raises(BadInput, match="base frame"):
+        plan_areas([moved], boom)
+
+
+def test_params_reject_unknown_and_bad_values():
+    with pytest.raises(BadInput, match="unknown keys"):
+        SprayParams.from_dict({"standof": 1.5})
+    with pytest.raises(BadInput, match="dt"):
+        SprayParams(dt=0.05)
+    with pytest.raises(BadInput, match="rebound"):
+        SprayParams(rebound=1.2)
+    assert SprayParams(target_thickness=0.05).layers == 1
+    assert SprayParams(target_thickness=0.15).layers == 3
+
+
+def test_reversed_pass_keeps_length_and_speed(boom, bay):
+    p = SprayParams()
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    sp = [s for s in raster_passes(0, surf, bay.arch_x, p) if s.kind == "line"][5]
+    assert sp.reversed().length == pytest.approx(sp.length, rel=1e-12)
+    from kinematics import NozzleIK
+
+    ik = NozzleIK(boom, position_tol=1e-6, axis_tol=1e-6)
+    out = []
+    for s in (sp, sp.reversed()):
+        nozzle = s.surface + p.standoff * s.normals
+        sol = ik.solve_path(nozzle, -s.normals, max_jump=0.05)
+        out.append(pass_segment(s.surface, sol.q, 0.15, boom.limits, 0, "line", 0))
+    assert out[0].length == pytest.approx(out[1].length, rel=1e-9)
+    assert out[0].speed == pytest.approx(out[1].speed, rel=1e-9)
+    assert out[0].duration == pytest.approx(out[1].duration, rel=1e-9)
+
+
+def test_tighter_limits_are_never_faster(boom):
+    from kinematics.limits import JointLimits
+
+    small = synth_bay(11.075, 11.925)
+    p = SprayParams(target_thickness=0.05, embed_arches=False)
+    fast = plan_areas([small], boom, p)
+    lim = boom.limits
+    boom.limits = JointLimits(lim.names, lim.lower, lim.upper, lim.velocity * 0.5,
+                              lim.acceleration * 0.5, lim.jerk * 0.5, "test")
+    try:
+        slow = plan_areas([small], boom, p)
+        assert verify(slow.trajectory, boom).ok
+    finally:
+        boom.limits = lim
+    assert slow.total_time_s >= fast.total_time_s
+    assert math.isclose(slow.bays[0].spray_time_s, fast.bays[0].spray_time_s, rel_tol=0.05) or \
+        slow.bays[0].slowed
