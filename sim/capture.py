@@ -69,7 +69,7 @@ def simulate(scene, out_dir: str | Path | None = None,
     """Take the captures of ``scene`` and (with ``out_dir``) write its capture folder.
 
     Args:
-        scene: a ``Scene`` (``sim.load_scene``).
+        scene: a ``Scene``, or what ``sim.load_scene`` takes (a YAML path, a dict, None).
         out_dir: the folder to write (atomically: built beside it, then swapped in; an
             existing folder is replaced only if it is a capture folder).
         progress: wraps the capture loop, ``progress(iterable, total, label)`` (e.g.
@@ -80,8 +80,11 @@ def simulate(scene, out_dir: str | Path | None = None,
         The ``CaptureSet``. Everything is checked before the first file is written.
 
     """
+    from sim.scene import Scene, load_scene
     from sim.world import SimWorld
 
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene)
     if out_dir is not None:
         _check_out(Path(out_dir))
     world = world or SimWorld(scene)

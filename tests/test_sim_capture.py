@@ -91,6 +91,9 @@ def test_same_seed_byte_identical_other_seed_different(tmp_path):
     for rel in fa:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
     assert a.files.keys() == b.files.keys()
+    # the resolved scene.yaml reproduces the folder
+    again = simulate(tmp_path / "a" / "scene.yaml")
+    assert all(again.files[k] == a.files[k] for k in a.files if k != "scene.yaml")
     c = simulate(sc.replace(seed=2))
     assert c.files["lidar/000.pcd"] != a.files["lidar/000.pcd"]
     assert c.files["camera/000.png"] != a.files["camera/000.png"]

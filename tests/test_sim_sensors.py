@@ -28,7 +28,13 @@ def test_every_lidar_hit_lies_on_a_surface_of_the_scene(worlds, name):
     for cid, q in enumerate(w.scan_joints()):
         scan = w.scan(q, cid)
         scan.validate()
-        p = scan.points_world()
+        # to world through the capture's own FK pose, independent of what the scan says
+        x, y, z, yaw = sc.rig.base_pose
+        T_world_base = np.eye(4)
+        T_world_base[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        T_world_base[:3, 3] = (x, y, z)
+        T = T_world_base @ w.robot.T_base_frame(q, "lidar")
+        p = scan.points.astype(float) @ T[:3, :3].T + T[:3, 3]
         off = w.tunnel.radial_offset(p)
         on_lining = (off >= lo) & (off <= hi)
         on_floor = np.abs(p[:, 2]) <= k * sigma + TOL["sim_float32_m"]
@@ -185,3 +191,20 @@ def test_random_training_views_are_seeded_and_within_limits(worlds):
     lim = w.robot.limits
     assert np.all(q >= lim.lower) and np.all(q <= lim.upper)
     assert sum(len(w.image(qi, 100 + i).boxes) > 0 for i, qi in enumerate(q)) >= 3
+
+
+def test_after_spraying_scan_sees_the_layer(worlds):
+    w = worlds["frontal"]
+    q = w.scan_joints()[0]
+    in_bay = lambda p: (p[:, 0] > 9.2) & (p[:, 0] < 9.8)  # noqa: E731
+    after = w.with_tunnel(w.tunnel.sprayed(lambda p: np.where(in_bay(p), 0.05, 0.0)))
+    before_scan, after_scan = w.scan(q, 0), after.scan(q, 0)
+    pb, pa = before_scan.points_world(), after_scan.points_world()
+    ob, oa = w.tunnel.radial_offset(pb), w.tunnel.radial_offset(pa)
+    rock_b = in_bay(pb) & (before_scan.material == Material.ROCK)
+    shot_a = in_bay(pa) & (after_scan.material == Material.SHOTCRETE)
+    assert rock_b.sum() > 100 and shot_a.sum() > 100
+    assert np.median(oa[shot_a]) - np.median(ob[rock_b]) == pytest.approx(-0.05, abs=0.01)
+    out = ~in_bay(pb) & (pb[:, 0] > 10.3) & (pb[:, 0] < 10.7)
+    out_a = ~in_bay(pa) & (pa[:, 0] > 10.3) & (pa[:, 0] < 10.7)
+    assert abs(np.median(oa[out_a]) - np.median(ob[out])) < 0.005
