@@ -74,6 +74,9 @@ def test_mesh_has_every_material_and_arch_instances(tunnel):
 
 
 def test_rock_lies_within_overbreak_outside_the_design_line(tunnel):
+    ns, nx = tunnel.rock_shape
+    rt = tunnel.rock_triangles
+    assert rt.max() == ns * nx - 1 and np.all(tunnel.materials[: len(rt)] == Material.ROCK)
     pts = tunnel.rock_points.reshape(-1, 3)
     off = analytic_offset("arch", 9.0, 3.5, pts[:, 1:])
     above = pts[:, 2] > 0.05

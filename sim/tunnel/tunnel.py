@@ -81,6 +81,16 @@ class Tunnel:
         return self.vertices[: ns * nx].reshape(ns, nx, 3)
 
     @property
+    def rock_triangles(self) -> np.ndarray:
+        """(2 (ns-1)(nx-1), 3) triangles of the rock (or sprayed) surface.
+
+        They index ``rock_points.reshape(-1, 3)`` (and ``vertices``): the surface to plan on
+        and to cover.
+        """
+        ns, nx = self.rock_shape
+        return self.triangles[: 2 * (ns - 1) * (nx - 1)]
+
+    @property
     def rock_normals(self) -> np.ndarray:
         """(ns, nx, 3) unit normals of the design line at the rock vertices, into the tunnel."""
         _, nrm = self.profile.evaluate(self.rock_s)
