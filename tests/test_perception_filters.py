@@ -63,10 +63,11 @@ def test_statistical_matches_open3d_oracle():
 
 def test_radius_matches_brute_force_and_open3d():
     import open3d as o3d
+    from scipy.spatial.distance import cdist
 
     p = _noisy_plane(1)
     ours = RadiusOutlier(radius=0.2, k=3).keep_mask(PointCloud(p))
-    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+    d = cdist(p, p)
     assert np.array_equal(ours, (d <= 0.2).sum(axis=1) - 1 > 3)  # seed 001: removed if count <= k
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))
     _, ind = pc.remove_radius_outlier(5, 0.2)  # >= 5 points including itself

@@ -125,3 +125,25 @@ def test_real_mine_map_cut_displaced_and_registered_back():
     for (e_t, e_r), r in zip(errs[1:], reg.results[1:], strict=True):
         assert e_r <= np.radians(0.3)
         assert e_t <= (0.15 if r.is_degenerate else 0.03)
+
+
+def test_sim_vlp16_sweep_registered_from_fk_priors():
+    """The simulator's default scene (VLP-16 preset: 16 rings, 3 cm range noise) at its scan sweep;
+    priors from the boom's FK, perturbed by 10 cm / 2 deg. The 1 cm / 0.1 deg target holds for the
+    dense, 5 mm-noise scans above; with 3 cm VLP-16 noise ICP started *at the truth* already
+    drifts by about 1.5 cm / 0.3 deg (flat cost), so here we check 3 cm / 0.6 deg and print."""
+    from sim import SimWorld, load_scene
+
+    world = SimWorld(load_scene(None))
+    qs = world.scan_joints()
+    scans = [world.scan(q, i) for i, q in enumerate(qs)]
+    fk = fk_priors(world.robot, qs, world.T_world_base)
+    truth = [s.T_world_lidar for s in scans]
+    assert max(np.abs(a - b).max() for a, b in zip(fk, truth, strict=True)) < 1e-9
+    rng = np.random.default_rng(5)
+    priors = [fk[0]] + [perturb(T, rng, 0.10, 2.0) for T in fk[1:]]
+    reg = register_scans([PointCloud(s.points) for s in scans], priors)
+    errs = [pose_error(T, Tt) for T, Tt in zip(reg.poses, truth, strict=True)]
+    print("sim VLP-16 sweep errors [m, deg]:", [(round(a, 4), round(np.degrees(b), 3)) for a, b in errs])
+    for e_t, e_r in errs:
+        assert e_t <= 0.03 and e_r <= np.radians(0.6)
