@@ -90,8 +90,8 @@ def simulate(scene, out_dir: str | Path | None = None,
     world = world or SimWorld(scene)
     joints = world.scan_joints()
     cal = scene.calibration
-    board_qs = ([world.robot.check_q(q, "calibration.joints") for q in cal.joints] if cal.joints
-                else [joints[len(joints) // 2]])
+    board_qs = ([world.check_joints(q, f"calibration.joints[{i}]") for i, q in enumerate(cal.joints)]
+                if cal.joints else [joints[len(joints) // 2]])
     wrap = progress or (lambda it, total, label: it)
     files: dict[str, bytes] = {}
     scans, images, entries, boxes, owners, masks, poses = [], [], [], {}, {}, {}, {}

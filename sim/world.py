@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kinematics.errors import BadInput
 from sim.raycast import Raycaster
 from sim.sensors.camera import CameraImage, CameraModel
 from sim.sensors.lidar import LidarModel, LidarScan
@@ -50,7 +51,8 @@ class SimWorld:
         if self._scan_joints is None:
             given = self.scene.rig.scan_joints
             if given:
-                self._scan_joints = [self.robot.check_q(q, "rig.scan_joints") for q in given]
+                self._scan_joints = [self.check_joints(q, f"rig.scan_joints[{i}]")
+                                     for i, q in enumerate(given)]
             else:
                 self._scan_joints = default_scan_joints(self.scene, self.robot)
         return self._scan_joints
@@ -68,6 +70,17 @@ class SimWorld:
         amp = spread * np.array([0.08, 0.06, 0.6, np.pi, 0.25])
         q = base[rng.integers(0, len(base), n)] + rng.uniform(-1, 1, (n, 5)) * amp
         return np.clip(q, self.robot.limits.lower, self.robot.limits.upper)
+
+    def check_joints(self, q, key: str = "q") -> np.ndarray:
+        """``q`` as (5,) floats; ``BadInput(scene file, ...)`` naming ``key`` if it is out of limits."""
+        q = self.robot.check_q(q, key)
+        lim = self.robot.limits
+        bad = np.flatnonzero((q < lim.lower - 1e-9) | (q > lim.upper + 1e-9))
+        if len(bad):
+            i = int(bad[0])
+            raise BadInput(self.scene.source, f"{key}: {self.robot.joint_names[i]} = {q[i]:g} is "
+                           f"outside its limits [{lim.lower[i]:g}, {lim.upper[i]:g}]")
+        return q
 
     def T_world(self, q: np.ndarray, frame: str) -> np.ndarray:
         """4x4 pose of a robot frame in ``world`` at joints ``q``."""
