@@ -176,3 +176,21 @@ def test_import_cli_bad_bag_exit_2(tmp_path):
                        capture_output=True, text=True, cwd=REPO)
     assert r.returncode == 2
     assert "x.bag" in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_nan_rows_inside_a_valid_pcd_are_dropped(tmp_path, caplog):
+    c = _cloud(20)
+    pts = np.array(c.points)
+    pts[[3, 7]] = np.nan  # an organised cloud marks missing returns with NaN
+    (tmp_path / "nan.pcd").write_bytes(encode_pcd(PointCloud(pts, dict(c.fields))))
+    with caplog.at_level("INFO"):
+        back = load_cloud(tmp_path / "nan.pcd")
+    assert len(back) == 18 and "dropped 2 of 20" in caplog.text and "nan.pcd" in caplog.text
+    assert np.array_equal(back.fields["ring"], np.delete(c.fields["ring"], [3, 7]))
+
+
+@pytest.mark.parametrize("cmd", ["import", "thickness"])
+def test_commands_have_help(cmd):
+    r = subprocess.run([sys.executable, "-m", "sprayplan", cmd, "--help"], capture_output=True, text=True,
+                       cwd=REPO)
+    assert r.returncode == 0 and "--out" in r.stdout
