@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kinematics.errors import BadInput
+from kinematics.errors import BadInput, Unreachable
 from sim.raycast import Raycaster
 from sim.sensors.camera import CameraImage, CameraModel
 from sim.sensors.lidar import LidarModel, LidarScan
@@ -54,7 +54,13 @@ class SimWorld:
                 self._scan_joints = [self.check_joints(q, f"rig.scan_joints[{i}]")
                                      for i, q in enumerate(given)]
             else:
-                self._scan_joints = default_scan_joints(self.scene, self.robot)
+                try:
+                    self._scan_joints = default_scan_joints(self.scene, self.robot)
+                except Unreachable as e:
+                    raise BadInput(self.scene.source, f"no default scan pose reaches the arches from "
+                                   f"rig.base_pose {list(self.scene.rig.base_pose)} (the boom sprays "
+                                   "9-16 m ahead of base_link); move the rig or give rig.scan_joints"
+                                   ) from e
         return self._scan_joints
 
     def random_joints(self, n: int, seed: int = 0, spread: float = 1.0) -> np.ndarray:

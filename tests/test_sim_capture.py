@@ -102,7 +102,8 @@ def test_same_seed_byte_identical_other_seed_different(tmp_path):
 def test_bad_scene_exits_2_with_one_line_and_writes_nothing(tmp_path):
     cases = {"unknown": {"tunnel": {"lenght": 16}}, "negative": {"arches": {"spacing": -1.0}},
              "outside": {"arches": {"first_x": 14.0, "count": 4}},
-             "limits": {"rig": {"scan_joints": [[0.0, 0.2, 20.0, 0.0, -1.0]]}}}
+             "limits": {"rig": {"scan_joints": [[0.0, 0.2, 20.0, 0.0, -1.0]]}},
+             "far": {"rig": {"base_pose": [-12.0, 0.0, 0.0, 0.0]}}}
     for name, data in cases.items():
         scene = tmp_path / f"{name}.yaml"
         scene.write_text(yaml.safe_dump(data))
@@ -115,6 +116,8 @@ def test_bad_scene_exits_2_with_one_line_and_writes_nothing(tmp_path):
         assert not list(tmp_path.glob(f".out_{name}*"))
     r = sprayplan("simulate", "--scene", tmp_path / "limits.yaml", "--out", tmp_path / "x")
     assert "rig.scan_joints[0]: telescope = 20 is outside its limits" in r.stderr
+    r = sprayplan("simulate", "--scene", tmp_path / "far.yaml", "--out", tmp_path / "x")
+    assert "no default scan pose reaches the arches" in r.stderr
     assert "lenght" in sprayplan("simulate", "--scene", tmp_path / "unknown.yaml", "--out",
                                  tmp_path / "x").stderr
 
