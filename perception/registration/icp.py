@@ -133,9 +133,13 @@ def point_to_plane_icp(source: np.ndarray, target: PlaneTarget, T_init: np.ndarr
     lam = np.zeros(6)
     L = 1.0
     it = 0
+    step = np.inf
     for it in range(1, config.max_iterations + 1):  # noqa: B007 (it is reported)
         p = src @ T[:3, :3].T + T[:3, 3]
-        d, j = target.tree.query(p, distance_upper_bound=config.max_correspondence,
+        # far from convergence an approximate neighbour (within 1.5x the nearest) is as good
+        # a pair and cheaper to find; the last steps use exact neighbours
+        eps = 0.5 if step > 0.01 else 0.0
+        d, j = target.tree.query(p, distance_upper_bound=config.max_correspondence, eps=eps,
                                  workers=workers_for(len(p)))
         ok = np.isfinite(d)
         n_ok = int(ok.sum())
@@ -165,7 +169,8 @@ def point_to_plane_icp(source: np.ndarray, target: PlaneTarget, T_init: np.ndarr
         dT[:3, :3] = R
         dT[:3, 3] = v + c - R @ c
         T = dT @ T
-        if np.linalg.norm(step_s) < config.tolerance:
+        step = float(np.linalg.norm(step_s))
+        if step < config.tolerance and eps == 0.0:
             break
     # figures of the last linearisation (the last step is below tolerance, or the last allowed)
     inl = np.abs(r) < 3 * delta
