@@ -61,23 +61,21 @@ def _decode(packets: np.ndarray, min_range: float, max_range: float,
     raw_dist = data[:, :, :, 0].astype(np.int64) | (data[:, :, :, 1].astype(np.int64) << 8)
     inten = data[:, :, :, 2]
     dual = packets[:, 1204] == _DUAL
-    # Azimuth and its per-block increment, exactly as nebula walks the blocks.
-    az = np.empty_like(rot)
+    # Azimuth and its per-block increment, as nebula walks the blocks (closed form of its loop).
+    # Single return: block b at its own azimuth, increment to block b + 1, none for the last.
+    # Dual (blocks in pairs): block 0 at its azimuth, blocks 1..10 at the next block's (nebula
+    # reads ahead), 11 at its own; increment to block b + 2, none for 10, block 9's for 11.
+    az = rot.copy()
     diff = np.zeros(rot.shape, dtype=np.float32)
-    for p in range(P):
-        d = int(dual[p])
-        nxt = 0
-        last = 0.0
-        for b in range(12):
-            a = rot[p, 0] if b == 0 else nxt
-            if b < 12 - (1 + d):
-                nxt = rot[p, b + 1 + d]
-                df = float((36000 + nxt - a) % 36000)
-                last = df
-            else:
-                df = 0.0 if b == 12 - d - 1 else last
-            az[p, b] = a
-            diff[p, b] = df
+    diff[:, :11] = (36000 + rot[:, 1:] - rot[:, :11]) % 36000
+    if dual.any():
+        r = rot[dual]
+        a = r.copy()
+        a[:, 1:11] = r[:, 2:12]
+        dd = np.zeros(r.shape, dtype=np.float32)
+        dd[:, :10] = (36000 + r[:, 2:12] - a[:, :10]) % 36000
+        dd[:, 11] = dd[:, 9]
+        az[dual], diff[dual] = a, dd
     # A bad block header ends the packet (nebula skips the rest).
     good = np.cumprod(header == 0xEEFF, axis=1).astype(bool)
     if min_angle_cdeg < max_angle_cdeg:
