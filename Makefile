@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 APT_LIBS := libusb-1.0-0 libgl1 libgomp1
 
-.PHONY: demo test bench lint sysdeps clean
+.PHONY: demo test bench lint sysdeps clean train
 
 demo: $(STAMP)
 	$(BIN)/sprayplan demo --out out/demo
@@ -18,6 +18,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python -P $$f || exit 1; done
+
+train: $(STAMP)
+	$(BIN)/python -m training.train
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -35,7 +38,7 @@ sysdeps:
 $(STAMP): pyproject.toml | sysdeps
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev,train]'
 	@touch $(STAMP)
 
 clean:
