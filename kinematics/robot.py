@@ -136,7 +136,7 @@ class Robot:
         ET_root = ET.fromstring(xml)
         self.name = ET_root.get("name", urdf_path.stem)
         self.prismatic = tuple(
-            next(e.get("type") == "prismatic" for e in ET_root.iter("joint") if e.get("name") == n)
+            next(e.get("type") == "prismatic" for e in ET_root.findall("joint") if e.get("name") == n)
             for n in names
         )
         self.frames: tuple[str, ...] = tuple(

@@ -20,6 +20,7 @@ from kinematics.errors import BadInput, SprayplanError, Unreachable
 from kinematics.ik import NozzleIK
 from kinematics.robot import Robot
 from perception.area import SprayArea
+from planner.clearance import Clearance
 from planner.params import SprayParams
 from planner.raster import SprayPass, raster_passes
 from planner.surface import ProfileSurface, fit_surface
@@ -42,9 +43,12 @@ class BayReport:
         spray_time_s: spray-on time [s].
         efficiency: lower_bound_s / time_s.
         passes: number of spray passes planned.
-        unreachable: parts skipped: {"area_m2", "x_range", "s_range", "z_range", "kind"}.
+        unreachable: parts skipped: {"area_m2", "x_range", "s_range", "z_range", "kind"}; a line's
+            area_m2 is its lost length x the line spacing (one layer's share).
+        unreachable_m2: the bay's area left unsprayed (lost line area averaged over layers).
         max_angle_deg: largest spray angle off the normal used [deg].
         slowed: passes slowed below their speed by joint limits: {"requested", "speed", "kind"}.
+        skipped: why reachable runs were skipped (a move across a joint limit or the surface).
         suggestion: where the rig could stand to reach the skipped parts, or "".
 
     """
@@ -57,8 +61,10 @@ class BayReport:
     efficiency: float
     passes: int
     unreachable: tuple = ()
+    unreachable_m2: float = 0.0
     max_angle_deg: float = 0.0
     slowed: tuple = ()
+    skipped: tuple = ()
     suggestion: str = ""
 
     def as_dict(self) -> dict:
@@ -99,7 +105,7 @@ def _arch_coordinates(area: SprayArea, surf: ProfileSurface) -> tuple[float, flo
 
 
 def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
-                      arch_x: tuple[float, float] | None = None) -> SprayArea:
+                      arch_x: tuple[float, float] | None = None, frame: str = "base_link") -> SprayArea:
     """A spray area from any surface (``plan --surface``): bounded by planes across its axis.
 
     Without ``arch_x`` the axis is the direction the normals vary least along (the tunnel
@@ -128,9 +134,9 @@ def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
     lo, hi = (float(x.min()), float(x.max())) if arch_x is None else arch_x
     planes = np.array([[*axis, -lo], [*axis, -hi]])
     if arch_x is None:
-        return SprayArea(area_id, P, N, (lo, hi), planes, 1.0)
+        return SprayArea(area_id, P, N, (lo, hi), planes, 1.0, frame)
     sel = (x >= lo) & (x <= hi)
-    return SprayArea(area_id, P[sel], N[sel], (lo, hi), planes, 1.0)
+    return SprayArea(area_id, P[sel], N[sel], (lo, hi), planes, 1.0, frame)
 
 
 def _nozzle_targets(sp: SprayPass, standoff: float, tilt: float, mount: np.ndarray
@@ -182,6 +188,48 @@ def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarr
     return [r for r in runs if r[1] - r[0] >= 5]
 
 
+def _keep_off_runs(runs: list, clearance: Clearance, keep_off: float) -> list:
+    """Split runs where the nozzle or boom would come closer than ``keep_off`` to the surface."""
+    out = []
+    for s0, _s1, Q in runs:
+        idx = np.unique(np.r_[np.arange(0, len(Q), 5), len(Q) - 1])
+        c, _ = clearance.of(Q[idx])
+        ok = np.interp(np.arange(len(Q)), idx, (c >= keep_off).astype(float)) > 0.999
+        k = 0
+        while k < len(Q):
+            if not ok[k]:
+                k += 1
+                continue
+            j = k
+            while j < len(Q) and ok[j]:
+                j += 1
+            if j - k >= 5:
+                out.append((s0 + k, s0 + j, Q[k:j]))
+            k = j
+    return out
+
+
+def _move_clear(move: Segment, clearance: Clearance, keep_off: float) -> bool:
+    """Whether a move keeps nozzle and boom ``keep_off`` from the surface (checked every 0.1 s)."""
+    t = np.linspace(0.0, move.duration, max(int(move.duration / 0.1), 1) + 1)
+    q, _, _ = move.evaluate(t)
+    c, _ = clearance.of(q)
+    return bool(np.all(c >= keep_off))
+
+
+def _safe_pose(ik: NozzleIK, surf: ProfileSurface, ax: tuple[float, float]) -> np.ndarray | None:
+    """A rest pose inside the section, or None when the boom cannot get there.
+
+    The nozzle sits on the profile's centre, a metre before the bay, spraying along the axis.
+    """
+    uv = surf.profile_uv.mean(axis=0)
+    centre = uv[0] * surf.u + uv[1] * surf.w + (ax[0] - 1.0) * surf.axis
+    try:
+        return ik.solve(centre, surf.axis, restarts=8, pick="margin").q
+    except Unreachable:
+        return None
+
+
 def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, axis: np.ndarray,
                        params: SprayParams) -> str:
     """The smallest rig move along ``axis`` from which sample points of a skipped part reach."""
@@ -201,15 +249,16 @@ def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, ax
 
 def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | None = None,
                home: np.ndarray | None = None, max_jump: float = 0.05,
-               on_progress: Callable[[int, int], None] | None = None) -> PlanResult:
+               on_progress: Callable[[int, int], None] | None = None,
+               keep_off_points: np.ndarray | None = None) -> PlanResult:
     """Plan all ``areas`` (in the robot's base frame) into one trajectory from and back to ``home``.
 
     Args:
         areas: bays to spray, in order.
         robot: the robot; its tool frame's z axis is the spray axis.
         params: spray parameters (defaults of the default scene).
-        home: rest configuration at start and end (default: the middle of the ranges with
-            the first prismatic joint retracted).
+        home: rest configuration at start and end (default: the configuration of the first
+            spray sample, so that the job starts and ends at the first pass).
         max_jump: largest joint step between neighbouring IK samples [rad or m].
         on_progress: called with (passes done, passes total) while planning.
 
@@ -224,13 +273,6 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     lim = robot.limits
     # 1.5 % of each range stays free at both ends: room to brake and turn within the limits.
     ik = NozzleIK(robot, position_tol=1e-6, axis_tol=1e-6, limit_margin=0.015)
-    if home is None:
-        home = robot.neutral()
-        for i, pr in enumerate(robot.prismatic):
-            if pr:
-                home[i] = lim.lower[i]
-                break
-    home = np.clip(robot.clamp(home), ik.lower, ik.upper)
     mount = robot.T_base_frame(robot.neutral(), robot.frames[1] if len(robot.frames) > 1
                                else robot.base)[:3, 3]
     if "boom_mount" in robot.frames:
@@ -247,9 +289,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         plans.append((area, surf, ax, passes, area_m2))
     total_passes = sum(len(p[3]) for p in plans)
 
+    all_points = (np.concatenate([a.points for a in areas]) if keep_off_points is None
+                  else np.asarray(keep_off_points, float))
+    clearance = Clearance(robot, all_points, cap=params.keep_off + 1.0)
     segments: list[Segment] = []
     reports = []
-    state = (home, np.zeros(robot.nq), np.zeros(robot.nq))
+    if home is not None:
+        home = np.clip(robot.clamp(home), ik.lower, ik.upper)
+    zero = np.zeros(robot.nq)
+    state = (home, zero, zero) if home is not None else None
     q_prev: np.ndarray | None = home
     done = 0
     # Lean at most 90 % of the allowed angle: the verifier measures against its own smoothed normal.
@@ -263,6 +311,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         max_tilt = 0.0
         n_pass = 0
         first_seg = len(segments)
+        safe = _safe_pose(ik, surf, _ax)
         skipped_pts, skipped_nrm = [], []
         for sp in passes:
             best = None
@@ -284,6 +333,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 h = params.layer_thickness - (h_embed if sp.layer == 0 else 0.0)
                 v = (1 - params.rebound) * params.flow_rate_m3_s / (max(h, 1e-6) * params.spacing)
                 speeds[sp.layer] = float(np.clip(v, params.min_speed, params.max_speed))
+            runs = _keep_off_runs(runs, clearance, params.keep_off)
             for s0, s1, Q in runs:
                 mask[s0:s1] = True
                 speed = speeds[sp.layer] if sp.kind == "line" else params.embed_speed
@@ -291,14 +341,25 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 if seg.speed < speed - 1e-9:
                     slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
                 first_move = not segments
+                if state is None:  # start at rest at the first spray sample
+                    home = seg.start_state()[0]
+                    state = (home, zero, zero)
+                kind = "approach" if first_move else "between passes"
+                aid = -1 if first_move else area.id
                 try:
-                    move = ruckig_move(lim, state, seg.start_state(), -1 if first_move else area.id,
-                                       "approach" if first_move else "between passes")
-                except SprayplanError as e:  # the move would cross a joint limit: skip the run
+                    moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
+                    if not _move_clear(moves[0], clearance, params.keep_off) and safe is not None:
+                        # Through a rest pose in the middle of the section, chained state to state.
+                        via = (safe, zero, zero)
+                        moves = [ruckig_move(lim, state, via, aid, kind),
+                                 ruckig_move(lim, via, seg.start_state(), aid, kind)]
+                    if not all(_move_clear(m, clearance, params.keep_off) for m in moves):
+                        raise SprayplanError("no move to this pass keeps the boom off the surface")
+                except SprayplanError as e:  # the move would cross a limit or the surface: skip the run
                     mask[s0:s1] = False
                     limit_skips.append(str(e))
                     continue
-                segments += [move, seg]
+                segments += [*moves, seg]
                 if sp.kind == "embed":
                     t_embed += seg.duration
                 state = seg.end_state()
@@ -328,7 +389,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         t_bay = sum(s.duration for s in bay_segments)
         t_spray = sum(s.duration for s in bay_segments if s.spray_on)
         # The lower bound counts what is sprayed: the bay less its unreachable parts.
-        lost = min(sum(u["area_m2"] for u in unreachable), area_m2)
+        # Each layer's lines tile the bay once, so a layer's lost lines lose their share of it;
+        # embed passes are extra and lose no area.
+        lost = min(sum(u["area_m2"] for u in unreachable if u["kind"] == "line") / params.layers, area_m2)
         lb = params.lower_bound_s(area_m2 - lost)
         suggestion = ""
         if skipped_pts:
@@ -336,12 +399,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                             surf.axis, params)
         reports.append(BayReport(area.id, round(area_m2, 4), round(lb, 3), round(t_bay, 3),
                                  round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,
-                                 n_pass, tuple(unreachable), round(math.degrees(max_tilt), 2),
-                                 tuple(slowed), suggestion))
+                                 n_pass, tuple(unreachable), round(lost, 4), round(math.degrees(max_tilt), 2),
+                                 tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion))
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))
-    segments.append(ruckig_move(lim, state, (home, np.zeros(robot.nq), np.zeros(robot.nq)), -1, "retreat"))
+    segments.append(ruckig_move(lim, state, (home, zero, zero), -1, "retreat"))
     t, q, qd, qdd, spray, _ = sample_segments(segments, params.dt)
     traj = JointTrajectory(robot.joint_names, params.dt, t, q, qd, qdd, spray,
                            {"flow_rate_m3_s": params.flow_rate_m3_s, "rebound": params.rebound,

@@ -63,7 +63,7 @@ def _smooth(P: np.ndarray, N: np.ndarray, step: float, length: float) -> tuple[n
     # Smooth the deviation from the chord, so that the ends stay where they are.
     chord = P[0] + np.linspace(0.0, 1.0, len(P))[:, None] * (P[-1] - P[0])
     Ps = chord + gaussian_filter1d(P - chord, sig, axis=0, mode="nearest")
-    Ns = gaussian_filter1d(N, 2 * sig, axis=0, mode="nearest")
+    Ns = gaussian_filter1d(N, sig, axis=0, mode="nearest")
     return Ps, Ns / np.linalg.norm(Ns, axis=1, keepdims=True)
 
 
@@ -97,14 +97,14 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                 for side in (s_line[s_line <= surf.s_apex], s_line[s_line > surf.s_apex][::-1]):
                     if len(side) < 2:
                         continue
-                    P, N = surf.sample(np.full(len(side), xe), side, radius)
+                    P, N = surf.sample(np.full(len(side), xe), side, radius, 2 * params.sigma_ref)
                     P, N = _smooth(P, N, step, params.smoothing)
                     out.append(SprayPass(area_id, "embed", 0, P, N, params.embed_speed,
                                          float("nan"), tuple(float(v) for v in lean)))
         offset = spacing / 2 if layer % 2 == 0 else 0.0
         for side in _line_s_values(surf, spacing, offset):
             for s in side:
-                P, N = surf.sample(xs, np.full(nx, s), radius)
+                P, N = surf.sample(xs, np.full(nx, s), radius, 2 * params.sigma_ref)
                 P, N = _smooth(P, N, step, params.smoothing)
                 p = SprayPass(area_id, "line", layer, P, N, params.pass_speed, float(s))
                 out.append(p if forward else p.reversed())

@@ -56,14 +56,20 @@ class ProfileSurface:
             object.__setattr__(self, "_kd", tree)
         return tree
 
-    def sample(self, x: np.ndarray, s: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    def sample(self, x: np.ndarray, s: np.ndarray, radius: float,
+               normal_radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Surface points and smoothed unit normals at (x, s) [m].
 
         Each sample is the median of the area points within ``radius`` in (x, s) (the nearest
-        8 where fewer), shifted along the tunnel axis to the asked x; the normal is their
-        mean, normalised. Beyond the area's x range the nearest data is extended.
+        8 where fewer), shifted along the tunnel axis to the asked x; the normal is the mean
+        of the normals within ``normal_radius`` [m] (default ``radius``) of it in 3-D.
+        Beyond the area's x range the nearest data is extended.
         """
         tree = self._tree()
+        tree3 = self.__dict__.get("_kd3")
+        if tree3 is None:
+            tree3 = cKDTree(self.points)
+            object.__setattr__(self, "_kd3", tree3)
         q = np.c_[x, s]
         lo, hi = self.x_of_point.min(), self.x_of_point.max()
         q_clamped = np.c_[np.clip(x, lo, hi), s]
@@ -76,9 +82,15 @@ class ProfileSurface:
                 idx = np.atleast_1d(nearest[i])
             pts = self.points[idx]
             p = np.median(pts, axis=0)
-            p = p + (x[i] - p @ self.axis) * self.axis
-            n = self.normals[idx].mean(axis=0)
-            P[i], N[i] = p, n / np.linalg.norm(n)
+            P[i] = p + (x[i] - p @ self.axis) * self.axis
+        # Normals: the mean over a footprint-sized ball in 3-D around each sample (the surface
+        # the jet meets), so that folds of the (x, s) map on rough rock do not mix far points.
+        balls = tree3.query_ball_point(P, normal_radius if normal_radius else radius)
+        for i, b in enumerate(balls):
+            if len(b) < 3:
+                b = np.atleast_1d(tree3.query(P[i], k=min(8, len(self.points)))[1])
+            n = self.normals[b].mean(axis=0)
+            N[i] = n / np.linalg.norm(n)
         return P, N
 
 

@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from kinematics.errors import BadInput
 from kinematics.robot import Robot
+from planner.clearance import Clearance
 from planner.trajectory import JointTrajectory
 
 __all__ = ["VerifyReport", "verify"]
@@ -136,15 +137,19 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         rows = np.arange(len(spray_idx))
         hit_ok = perp[rows, j] <= max(3 * spacing, 0.05)
         hit = nn[rows, j]
-        so_err_a = np.abs(axial[rows, j] - so)[hit_ok]
-        # The surface normal the spray meets: the mean over the footprint (sigma_ref).
-        ball = tree.query_ball_point(P[hit[hit_ok]], sigma)
+        # The surface the jet meets is the footprint's mean plane (points within 2 sigma_ref
+        # of the hit): rock roughness below the footprint does not count as standoff error.
+        ball = tree.query_ball_point(P[hit[hit_ok]], 2 * sigma)
+        m_mean = np.array([P[b].mean(axis=0) for b in ball]) if len(ball) else np.zeros((0, 3))
         n_mean = np.array([Nrm[b].mean(axis=0) for b in ball]) if len(ball) else np.zeros((0, 3))
         n_mean /= np.maximum(np.linalg.norm(n_mean, axis=1, keepdims=True), 1e-12)
-        a_ok = a[hit_ok]
+        a_ok, o_ok = a[hit_ok], o[hit_ok]
         facing = np.sign(np.einsum("nj,nj->n", n_mean, -a_ok))
-        cosang = np.clip(np.einsum("nj,nj->n", n_mean * facing[:, None], -a_ok), -1, 1)
+        n_mean = n_mean * facing[:, None]
+        cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
         ang_a = np.degrees(np.arccos(cosang))
+        dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
+        so_err_a = np.abs(dist_plane / np.maximum(cosang, 1e-6) - so)
         worst["standoff"] = float(so_err_a.max()) if len(so_err_a) else 0.0
         viol["standoff"] = int(np.count_nonzero(so_err_a > standoff_tol))
         worst["angle"] = float(ang_a.max()) if len(ang_a) else 0.0
@@ -152,56 +157,8 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         viol["no_surface"] = int(np.count_nonzero(~hit_ok))
         checked = int(np.count_nonzero(hit_ok))
         # Keep-off: nozzle and the moving links' collision shapes, every 0.1 s.
-        moving = _moving_links(robot)
-        shapes = [sh for sh in robot.collision_shapes() if sh[0] in moving]
-        frames = [robot.tool] + [sh[0] for sh in shapes]
-        local_pts, local_rad, owner = [np.zeros((1, 3))], [np.zeros(1)], [0]
-        for i, (_, T_ls, kind, size) in enumerate(shapes, 1):
-            if kind == "cylinder":
-                r, length = size
-                z = np.linspace(-length / 2, length / 2, max(int(length / 0.1), 2))
-                loc = np.c_[np.zeros_like(z), np.zeros_like(z), z]
-            else:
-                r = float(np.sort(size)[1] / 2)
-                ax = int(np.argmax(size))
-                z = np.linspace(-size[ax] / 2, size[ax] / 2, max(int(size[ax] / 0.1), 2))
-                loc = np.zeros((len(z), 3))
-                loc[:, ax] = z
-            local_pts.append(loc @ T_ls[:3, :3].T + T_ls[:3, 3])
-            local_rad.append(np.full(len(z), r))
-            owner.append(i)
-        rad = np.concatenate(local_rad)
-        world = []
-        for k in range(0, len(q), max(int(round(0.1 / dt)), 1)):
-            Tf = robot.T_base_frames(q[k], frames)
-            world.extend(lp @ Tf[i][:3, :3].T + Tf[i][:3, 3] for lp, i in zip(local_pts, owner, strict=True))
-        W = np.concatenate(world)
-        # Far points are not searched to the end: only clearances under keep_off matter,
-        # and the reported worst is capped at keep_off + 1 m.
-        cap = keep_off + float(rad.max()) + 1.0
-        dist, _ = tree.query(W, distance_upper_bound=cap)
-        clearance = np.minimum(dist, cap) - np.tile(rad, len(W) // len(rad))
-        worst["keep_off"] = float(clearance.min())
-        viol["keep_off"] = int(np.count_nonzero(clearance < keep_off))
+        clear, who = Clearance(robot, P, cap=keep_off + 1.0).of(q[:: max(int(round(0.1 / dt)), 1)])
+        worst["keep_off"] = float(clear.min())
+        viol["keep_off"] = int(np.count_nonzero(clear < keep_off))
     ok = all(v == 0 for v in viol.values())
     return VerifyReport(ok, len(q), checked, viol, worst)
-
-
-def _moving_links(robot: Robot) -> set[str]:
-    """Links that move with some joint (children of the first movable joint, transitively)."""
-    import xml.etree.ElementTree as ET
-
-    root = ET.fromstring(robot.xml)
-    children: dict[str, list[str]] = {}
-    first = None
-    for j in root.iter("joint"):
-        parent, child = j.find("parent").get("link"), j.find("child").get("link")
-        children.setdefault(parent, []).append(child)
-        if first is None and j.get("type") in ("revolute", "prismatic", "continuous"):
-            first = child
-    out, stack = set(), [first] if first else []
-    while stack:
-        link = stack.pop()
-        out.add(link)
-        stack.extend(children.get(link, []))
-    return out

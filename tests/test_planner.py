@@ -82,7 +82,7 @@ def test_pass_speed_builds_the_layer(boom, bay, planned):
     assert bay_rep.spray_time_s == pytest.approx(bay_rep.lower_bound_s, rel=0.04)
     assert 0.8 < bay_rep.efficiency <= 1.0
     # only the wall feet at floor level (the nozzle would be on the floor) may be out of reach
-    lost = sum(u["area_m2"] for u in bay_rep.unreachable)
+    lost = bay_rep.unreachable_m2
     assert lost < 0.02 * bay_rep.area_m2
     assert all(u["z_range"][1] < 0.3 for u in bay_rep.unreachable)
 
@@ -117,7 +117,7 @@ def test_unreachable_bay_is_reported_with_a_suggestion(boom):
     near = synth_bay(7.575, 8.425, area_id=3)
     res = plan_areas([near], boom, SprayParams())
     b = res.bays[0]
-    assert b.unreachable and sum(u["area_m2"] for u in b.unreachable) > 1.0
+    assert b.unreachable and b.unreachable_m2 > 1.0
     assert all(u["z_range"][0] <= u["z_range"][1] for u in b.unreachable)
     assert "move the rig -" in b.suggestion  # the bay is too near: back off
     assert verify(res.trajectory, boom, near.points, near.normals, geometry_stride=5).ok

@@ -19,7 +19,7 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.30 0.30 0.30"/></geometry></collision>
   </link>
   <link name="tilt_link">
-    <collision><origin xyz="0 0 0.34999999999999998" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.7"/></geometry></collision>
+    <collision><origin xyz="-0.17249999999999999 0.34639999999999999 -0.0041849999999999795" rpy="-1.5828771478197781 -0.46200055611334268 0.4674147873623053"/><geometry><cylinder radius="0.06" length="0.7740"/></geometry></collision>
   </link>
   <link name="nozzle">
   </link>

@@ -87,7 +87,7 @@ def load_surface(path: Path) -> tuple[np.ndarray, np.ndarray]:
     else:
         import open3d as o3d
 
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(P, dtype=np.float64)))
         spacing = float(np.median(np.asarray(pc.compute_nearest_neighbor_distance())))
         pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=max(10 * spacing, 0.05), max_nn=30))
         N = np.asarray(pc.normals)
@@ -111,14 +111,9 @@ def _areas_from_args(args: argparse.Namespace, robot) -> list:
                 raise BadInput("--arches", f"expected comma-separated metres, got {args.arches!r}") from None
             if len(xs) < 2:
                 raise BadInput("--arches", "need at least two arch positions")
-            areas = []
-            for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True)):
-                areas.append(area_from_surface(P, N, k, (a, b)))
-            areas = [type(a)(a.id, a.points, a.normals, a.arch_x, a.arch_planes, a.score, robot.base)
-                     for a in areas]
-            return areas
-        a = area_from_surface(P, N, 0)
-        return [type(a)(a.id, a.points, a.normals, a.arch_x, a.arch_planes, a.score, robot.base)]
+            return [area_from_surface(P, N, k, (a, b), robot.base)
+                    for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True))]
+        return [area_from_surface(P, N, 0, frame=robot.base)]
     if args.areas is None:
         raise BadInput("plan", "give AREAS_FILE or --surface FILE")
     try:
@@ -164,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
           f"efficiency {result.efficiency:.3f}")
     print(f"{'bay':>4}{'area m2':>9}{'lower s':>9}{'time s':>9}{'eff':>7}{'passes':>8}  unreachable")
     for b in result.bays:
-        un = sum(u["area_m2"] for u in b.unreachable)
+        un = b.unreachable_m2
         print(f"{b.area_id:>4}{b.area_m2:>9.2f}{b.lower_bound_s:>9.1f}{b.time_s:>9.1f}{b.efficiency:>7.3f}"
               f"{b.passes:>8}  {un:.2f} m2 {b.suggestion}")
     print(rep.summary())

@@ -1,0 +1,81 @@
+"""Clearance of the nozzle and the boom's collision shapes from a surface cloud."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from kinematics.robot import Robot
+
+__all__ = ["Clearance"]
+
+
+def _moving_links(robot: Robot) -> set[str]:
+    """Links that move with some joint (descendants of the first movable joint's child)."""
+    root = ET.fromstring(robot.xml)
+    children: dict[str, list[str]] = {}
+    first = None
+    for j in root.findall("joint"):
+        parent, child = j.find("parent").get("link"), j.find("child").get("link")
+        children.setdefault(parent, []).append(child)
+        if first is None and j.get("type") in ("revolute", "prismatic", "continuous"):
+            first = child
+    out, stack = set(), [first] if first else []
+    while stack:
+        link = stack.pop()
+        out.add(link)
+        stack.extend(children.get(link, []))
+    return out
+
+
+class Clearance:
+    """Least distance [m] of the nozzle and the moving links' shapes from a surface.
+
+    Every moving link's box or cylinder is sampled along its long axis every 0.1 m, and the
+    distance less its cross-section radius is taken.
+
+    Distances above ``cap`` [m] are reported as ``cap`` (far points are not searched to the end).
+    """
+
+    def __init__(self, robot: Robot, surface_points: np.ndarray, cap: float = 2.0) -> None:
+        self.robot = robot
+        self.tree = cKDTree(np.asarray(surface_points, float))
+        moving = _moving_links(robot)
+        shapes = [sh for sh in robot.collision_shapes() if sh[0] in moving]
+        self.frames = [robot.tool] + [sh[0] for sh in shapes]
+        self.local = [np.zeros((1, 3))]
+        rad = [np.zeros(1)]
+        self.names = [robot.tool]
+        for link, T_ls, kind, size in shapes:
+            if kind == "cylinder":
+                r, length = size
+                z = np.linspace(-length / 2, length / 2, max(int(length / 0.1), 2))
+                loc = np.c_[np.zeros_like(z), np.zeros_like(z), z]
+            else:
+                r = float(np.sort(size)[1] / 2)
+                ax = int(np.argmax(size))
+                z = np.linspace(-size[ax] / 2, size[ax] / 2, max(int(size[ax] / 0.1), 2))
+                loc = np.zeros((len(z), 3))
+                loc[:, ax] = z
+            self.local.append(loc @ T_ls[:3, :3].T + T_ls[:3, 3])
+            rad.append(np.full(len(z), r))
+            self.names.append(link)
+        self.radius = np.concatenate(rad)
+        self.owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(self.local)])
+        self.cap = float(cap) + float(self.radius.max())
+
+    def points(self, q: np.ndarray) -> np.ndarray:
+        """Sample points of nozzle and shapes at joints ``q``, shape (M, 3), base frame."""
+        Ts = self.robot.T_base_frames(q, self.frames)
+        return np.concatenate([lp @ T[:3, :3].T + T[:3, 3] for lp, T in zip(self.local, Ts, strict=True)])
+
+    def of(self, Q: np.ndarray) -> tuple[np.ndarray, list[str]]:
+        """Least clearance per configuration, shape (K,), and the link that sets it."""
+        Q = np.atleast_2d(Q)
+        W = np.concatenate([self.points(q) for q in Q])
+        dist, _ = self.tree.query(W, distance_upper_bound=self.cap)
+        clear = (np.minimum(dist, self.cap) - np.tile(self.radius, len(Q))).reshape(len(Q), -1)
+        j = np.argmin(clear, axis=1)
+        return clear[np.arange(len(Q)), j], [self.names[self.owner[k]] for k in j]

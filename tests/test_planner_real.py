@@ -1,0 +1,77 @@
+"""The planner on real surfaces: a mine roadway section with our boom, a lab panel with the RoBétArmé arm."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from planner import SprayParams, area_from_surface, plan_areas, verify
+from tests.conftest import SHARED
+
+MINE = SHARED / "data/real/mine_pcr_jinchuan/2025-04-21-11-04-46.pcd"
+PANEL = SHARED / "data/real/robetarme_wp5_realsense/transformed_pointcloud2.ply"
+
+
+def mine_section(x0=9.5, x1=11.5):
+    """Walls and roof of the 04-21 roadway between x0 and x1, in a base_link on its floor."""
+    import open3d as o3d
+
+    from perception.io import load_cloud
+
+    P = np.array(load_cloud(MINE).points)
+    P = P[(P[:, 0] > x0 - 0.3) & (P[:, 0] < x1 + 0.3)]
+    floor = np.percentile(P[:, 2], 2)
+    P = P[P[:, 2] > floor + 0.35]  # walls and roof: the floor is driven on, not sprayed
+    y_mid = 0.5 * (np.percentile(P[:, 1], 2) + np.percentile(P[:, 1], 98))
+    # base_link 10.5 m behind the section's middle, on the floor, on the centre line
+    offset = np.array([0.5 * (x0 + x1) - 10.5, y_mid, floor])
+    P = P - offset
+    # The lining surface only: drop what stands inside the roadway (equipment, pipes, debris)
+    # by keeping points far from the section's centre.
+    z_mid = 0.5 * (np.percentile(P[:, 2], 2) + np.percentile(P[:, 2], 98))
+    r = np.hypot(P[:, 1], P[:, 2] - z_mid)
+    P = P[r > 0.8 * np.median(r)]
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.5, max_nn=30))
+    N = np.asarray(pc.normals)
+    centre = np.array([P[:, 0].mean(), 0.0, np.median(P[:, 2])])
+    N[np.sum(N * (centre - P) * [0, 1, 1], axis=1) < 0] *= -1  # toward the roadway's axis
+    return P, N, (x0 - offset[0], x1 - offset[0])
+
+
+@pytest.mark.slow
+def test_mine_section_with_two_arch_planes(boom):
+    P, N, (a, b) = mine_section()
+    area = area_from_surface(P, N, 0, (a + 0.5, b - 0.5))  # a 1 m bay between two arch planes
+    # a 5.3 m roadway leaves the nozzle a narrow corridor: spray at 1.2 m (practice: 1.0-1.5 m)
+    res = plan_areas([area], boom, SprayParams(standoff=1.2), keep_off_points=P)
+    bay = res.bays[0]
+    rep = verify(res.trajectory, boom, area.points, area.normals, standoff=1.2, geometry_stride=4)
+    assert rep.violations["velocity"] == rep.violations["acceleration"] == rep.violations["jerk"] == 0
+    assert rep.violations["position"] == 0 and rep.violations["keep_off"] == 0
+    # Raw, unsprayed rock is rougher than the footprint: the nozzle path follows the smoothed
+    # surface, and a few spray samples meet the rock off the standoff band or at a steep facet.
+    assert rep.violations["standoff"] <= 0.1 * rep.spray_samples, rep.summary()
+    assert rep.violations["angle"] <= 0.1 * rep.spray_samples, rep.summary()
+    assert rep.spray_samples > 500
+    lost = bay.unreachable_m2
+    assert lost < 0.5 * bay.area_m2  # most of the real roadway section is sprayed
+    assert 12.0 < bay.area_m2 < 20.0  # 1 m of a ~5.3 x 5.5 m roadway's walls and roof
+
+
+def test_robetarme_panel_with_the_robetarme_arm(robetarme):
+    from sprayplan.commands.plan import load_surface
+
+    P, N = load_surface(PANEL)
+    area = area_from_surface(P[::4], N[::4], 0, frame=robetarme.base)
+    assert abs(area.normals.mean(axis=0)[0]) > 0.9  # a panel facing the arm
+    p = SprayParams(standoff=0.35, sigma_ref=0.04, target_thickness=0.03, layer_max=0.03,
+                    overrun=0.03, embed_arches=False, keep_off=0.1, sample_step=0.01, smoothing=0.03)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = plan_areas([area], robetarme, p)
+    rep = verify(res.trajectory, robetarme, area.points, area.normals, standoff=0.35, keep_off=0.1,
+                 geometry_stride=2)
+    assert rep.ok, rep.summary()
+    assert res.bays[0].passes >= 5
+    assert res.bays[0].unreachable_m2 < 0.1 * res.bays[0].area_m2
