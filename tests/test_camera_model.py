@@ -77,3 +77,10 @@ def test_calib_yaml_roundtrip(tmp_path):
     f.write_text(yaml.safe_dump(bad))
     with pytest.raises(BadInput, match="rigid"):
         load_calib(f)
+
+
+def test_public_api_is_sorted_and_importable():
+    import perception.camera as pkg
+
+    assert list(pkg.__all__) == sorted(pkg.__all__)
+    assert all(getattr(pkg, n) is not None for n in pkg.__all__)

@@ -97,3 +97,10 @@ def test_map_averages_classes():
 
 def test_ap_of_curves():
     assert average_precision([0.5, 1.0], [1.0, 0.5]) == pytest.approx(0.75)
+
+
+def test_public_api_is_sorted_and_importable():
+    import perception.metrics as pkg
+
+    assert list(pkg.__all__) == sorted(pkg.__all__)
+    assert all(getattr(pkg, n) is not None for n in pkg.__all__)

@@ -218,6 +218,9 @@ def main(argv=None) -> int:
                "prunings": args.prunings, "seed": args.seed, "threads": args.threads,
                "wall_time_s": round(time.time() - t_start, 1), "models": rows}
     (args.out / f"{args.name}.metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    from training.card import card_text
+
+    (args.out / f"{args.name}.md").write_text(card_text(metrics))
     log(f"done in {time.time() - t_start:.0f} s")
     return 0
 
