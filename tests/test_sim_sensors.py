@@ -120,6 +120,7 @@ def test_truth_boxes_enclose_arch_pixels(worlds, name):
     seen = set()
     for cid, q in enumerate(w.scan_joints()):
         img = w.image(q, cid)
+        img.validate()
         assert img.image.shape[:2] == img.material.shape == (480, 640)
         arch = img.material == Material.ARCH
         assert np.array_equal(arch, img.instance >= 0)

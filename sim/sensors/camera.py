@@ -35,6 +35,19 @@ class CameraImage:
     depth: np.ndarray
     T_world_camera: np.ndarray
 
+    def validate(self) -> None:
+        """Masks of the image's size, one arch per box, boxes inside the image; ``BadInput``."""
+        H, W = self.material.shape
+        if self.image.shape[:2] != (H, W) or self.instance.shape != (H, W) or self.depth.shape != (H, W):
+            raise BadInput("CameraImage", f"image {self.image.shape}, instance {self.instance.shape} and "
+                           f"depth {self.depth.shape} must match the mask {(H, W)}")
+        b = np.asarray(self.boxes).reshape(-1, 4)
+        if len(b) != len(self.box_arches):
+            raise BadInput("CameraImage", f"{len(b)} boxes but {len(self.box_arches)} box_arches")
+        if len(b) and (b[:, 0].min() < 0 or b[:, 1].min() < 0 or b[:, 2].max() > W or b[:, 3].max() > H
+                       or np.any(b[:, 2] <= b[:, 0]) or np.any(b[:, 3] <= b[:, 1])):
+            raise BadInput("CameraImage", f"boxes must lie in the {W}x{H} image with x1 < x2, y1 < y2")
+
 
 class CameraModel:
     """Intrinsics and rendering of a ``CameraConfig``.

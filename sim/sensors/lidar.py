@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinematics.errors import BadInput
 from sim.materials import REFLECTIVITY
 
 __all__ = ["LidarModel", "LidarScan"]
@@ -33,10 +34,16 @@ class LidarScan:
         return self.points.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
 
     def validate(self) -> None:
-        """Consistent lengths."""
+        """Consistent shapes and a 4x4 pose; ``BadInput`` otherwise."""
         n = len(self.points)
-        assert self.points.shape == (n, 3)
-        assert self.intensity.shape == self.ring.shape == self.material.shape == (n,)
+        shapes = {"points": self.points.shape, "intensity": self.intensity.shape,
+                  "ring": self.ring.shape, "material": self.material.shape,
+                  "instance": self.instance.shape, "T_world_lidar": np.shape(self.T_world_lidar)}
+        want = {"points": (n, 3), "intensity": (n,), "ring": (n,), "material": (n,),
+                "instance": (n,), "T_world_lidar": (4, 4)}
+        for k, v in shapes.items():
+            if v != want[k]:
+                raise BadInput("LidarScan", f"{k} has shape {v}, expected {want[k]}")
 
 
 class LidarModel:
