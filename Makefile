@@ -17,7 +17,7 @@ test: $(STAMP)
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
 
 bench: $(STAMP)
-	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python -P $$f || exit 1; done
+	@for f in bench/[a-z]*.py; do m=$$(basename $$f .py); echo "== bench/$$m.py"; $(BIN)/python -m bench.$$m || exit 1; done
 
 train: $(STAMP)
 	$(BIN)/python -m training.train

@@ -1,6 +1,7 @@
 """Kinematics benchmark: FK per call, one IK solve cold and warm, path IK per waypoint.
 
-Plain script (`make bench` or `.venv/bin/python -P bench/kinematics.py`; -P keeps bench/ off the
+Plain script (`make bench` or `.venv/bin/python -m bench.kinematics` from the repository root; as a
+module, bench/ stays off the
 import path, where this file would shadow the package); prints medians on this
 machine. Baselines in the same run: FK through plain Pinocchio calls, and path IK solved cold
 (every waypoint from the middle of the joint ranges) against warm-started.

@@ -250,7 +250,8 @@ def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, ax
 def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | None = None,
                home: np.ndarray | None = None, max_jump: float = 0.05,
                on_progress: Callable[[int, int], None] | None = None,
-               keep_off_points: np.ndarray | None = None) -> PlanResult:
+               keep_off_points: np.ndarray | None = None,
+               raster: Callable[..., list[SprayPass]] = raster_passes) -> PlanResult:
     """Plan all ``areas`` (in the robot's base frame) into one trajectory from and back to ``home``.
 
     Args:
@@ -282,7 +283,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     for area in areas:
         surf = fit_surface(area.points, area.normals, area.arch_planes)
         ax = _arch_coordinates(area, surf)
-        passes = raster_passes(area.id, surf, ax, params)
+        passes = raster(area.id, surf, ax, params)
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
         # so that neighbouring bays tile the lining.
         area_m2 = surf.profile_length * (ax[1] - ax[0] + 2 * params.overrun)
@@ -291,7 +292,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
 
     all_points = (np.concatenate([a.points for a in areas]) if keep_off_points is None
                   else np.asarray(keep_off_points, float))
-    clearance = Clearance(robot, all_points, cap=params.keep_off + 1.0)
+    clearance = Clearance(robot, all_points, cap=params.keep_off + 0.05)  # only violations matter here
     segments: list[Segment] = []
     reports = []
     if home is not None:

@@ -1,0 +1,58 @@
+"""`sprayplan plan` and `sprayplan verify` from the command line."""
+
+import json
+import subprocess
+import sys
+
+from perception.area import areas_to_json
+from tests.conftest import REPO
+from tests.planner_data import synth_bay
+
+
+def sprayplan(*args):
+    return subprocess.run([sys.executable, "-m", "sprayplan", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_plan_and_verify_a_bay(tmp_path):
+    areas = tmp_path / "spray_areas.json"
+    areas.write_text(json.dumps(areas_to_json([synth_bay(11.075, 11.925)])))
+    out = tmp_path / "run" / "trajectory.json"
+    r = sprayplan("plan", areas, "--out", out, "--csv", tmp_path / "t.csv", "--target-thickness", "0.05")
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert "OK:" in r.stdout and "efficiency" in r.stdout
+    traj = json.loads(out.read_text())
+    assert traj["joint_names"] == ["slew", "lift", "telescope", "wrist_roll", "nozzle_tilt"]
+    assert traj["dt"] <= 0.02 and traj["spray"]["standoff"] == 1.5
+    assert traj["limits"]["telescope"]["position"] == [7.012, 15.012]
+    report = json.loads((tmp_path / "run" / "trajectory_report.json").read_text())
+    assert report["verify"]["ok"] and report["spray"]["target_thickness"] == 0.05
+    assert (tmp_path / "t.csv").read_text().startswith("time_from_start,slew_pos")
+    r = sprayplan("verify", out)
+    assert r.returncode == 0 and r.stdout.startswith("OK")
+    # a tampered file: twice the speed on the same time grid
+    for p in traj["points"]:
+        p["time_from_start"] *= 1.0
+    traj["dt"] = traj["dt"] / 2
+    for k, p in enumerate(traj["points"]):
+        p["time_from_start"] = k * traj["dt"]
+    bad = tmp_path / "fast.json"
+    bad.write_text(json.dumps(traj))
+    r = sprayplan("verify", bad)
+    assert r.returncode == 1 and r.stdout.startswith("FAILED")
+
+
+def test_plan_bad_input(tmp_path):
+    r = sprayplan("plan", tmp_path / "none.json", "--out", tmp_path / "t.json")
+    assert r.returncode == 2 and "none.json" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    bad = tmp_path / "areas.json"
+    bad.write_text('{"areas": [{"id": 0}]}')
+    r = sprayplan("plan", bad, "--out", tmp_path / "t.json")
+    assert r.returncode == 2 and "areas.json" in r.stderr
+    assert not (tmp_path / "t.json").exists()  # nothing half-written
+    r = sprayplan("plan", "--surface", tmp_path / "none.ply", "--out", tmp_path / "t.json")
+    assert r.returncode == 2
+    r = sprayplan("plan", bad, "--out", tmp_path / "t.json", "--dt", "0.5")
+    assert r.returncode == 2 and "dt" in r.stderr
+    r = sprayplan("verify", bad)
+    assert r.returncode == 2 and "trajectory" in r.stderr
