@@ -130,8 +130,9 @@ def test_real_mine_map_cut_displaced_and_registered_back():
 def test_sim_vlp16_sweep_registered_from_fk_priors():
     """The simulator's default scene (VLP-16 preset: 16 rings, 3 cm range noise) at its scan sweep;
     priors from the boom's FK, perturbed by 10 cm / 2 deg. The 1 cm / 0.1 deg target holds for the
-    dense, 5 mm-noise scans above; with 3 cm VLP-16 noise ICP started *at the truth* already
-    drifts by about 1.5 cm / 0.3 deg (flat cost), so here we check 3 cm / 0.6 deg and print."""
+    dense, 5 mm-noise scans above; with 16 rings and 3 cm range noise the chain alone ends at about
+    1.5 cm / 0.4 deg (pairwise ICP started *at the truth* drifts as far: the cost is flat), the
+    leave-one-out refinement brings it to about 5 mm / 0.2 deg; we check 1 cm / 0.3 deg."""
     from sim import SimWorld, load_scene
 
     world = SimWorld(load_scene(None))
@@ -146,4 +147,4 @@ def test_sim_vlp16_sweep_registered_from_fk_priors():
     errs = [pose_error(T, Tt) for T, Tt in zip(reg.poses, truth, strict=True)]
     print("sim VLP-16 sweep errors [m, deg]:", [(round(a, 4), round(np.degrees(b), 3)) for a, b in errs])
     for e_t, e_r in errs:
-        assert e_t <= 0.03 and e_r <= np.radians(0.6)
+        assert e_t <= 0.01 and e_r <= np.radians(0.3)

@@ -40,6 +40,12 @@ class RegistrationConfig:
         model_voxel: [m] the merged model is kept at this resolution.
         normal_k: neighbours for normal estimation.
         icp: the pairwise ICP settings.
+        refine_rounds: after the chain, rounds in which every scan but the anchor is registered
+            again, at ``model_voxel`` resolution, onto the model of all the *other* scans (so a
+            scan's pose no longer depends on the order, and later scans help the earlier ones).
+            0 turns it off.
+        refine_normal_k: neighbours for the normals of that model (it is denser: more neighbours
+            average sensor noise out of the normals; 30 halves the error of a VLP-16 sweep).
 
     """
 
@@ -47,10 +53,13 @@ class RegistrationConfig:
     model_voxel: float = 0.05
     normal_k: int = 12
     icp: IcpConfig = field(default_factory=IcpConfig)
+    refine_rounds: int = 2
+    refine_normal_k: int = 30
 
     def validate(self) -> None:
-        """Positive voxels and k >= 3."""
-        if not self.source_voxel > 0 or not self.model_voxel > 0 or self.normal_k < 3:
+        """Positive voxels, k >= 3, refine_rounds >= 0."""
+        if not self.source_voxel > 0 or not self.model_voxel > 0 or self.normal_k < 3 \
+                or self.refine_rounds < 0 or self.refine_normal_k < 3:
             raise BadInput("registration", f"need positive voxels and normal_k >= 3, got {self}")
 
     def __post_init__(self) -> None:
@@ -140,7 +149,8 @@ def register_scans(scans: list[PointCloud], priors: list[np.ndarray],
 
     Scan 0 is the anchor at its prior. Scan i starts from the previous estimate composed with
     the relative prior motion (prior_{i-1}^-1 prior_i) and is registered onto the model of
-    the scans before it (point-to-plane ICP), then merged in.
+    the scans before it (point-to-plane ICP), then merged in. Then ``refine_rounds`` rounds
+    register each scan again onto the model of all the others (leave-one-out).
 
     Raises:
         BadInput: different numbers of scans and priors, or fewer than one scan.
@@ -153,8 +163,11 @@ def register_scans(scans: list[PointCloud], priors: list[np.ndarray],
     poses: list[np.ndarray] = []
     results: list[IcpResult | None] = []
     degenerate = []
+    fine: list[np.ndarray] = []  # each scan at model resolution, for the refinement
     for i, (scan, prior) in enumerate(zip(scans, priors, strict=True)):
         pts, nrm = _prepare(scan, config)
+        if config.refine_rounds:
+            fine.append(VoxelDownsample(config.model_voxel).apply(scan).cloud.points)
         prior = np.asarray(prior, dtype=np.float64)
         if i == 0:
             T = prior
@@ -170,6 +183,19 @@ def register_scans(scans: list[PointCloud], priors: list[np.ndarray],
                          res.degenerate_translation.round(3).tolist())
         poses.append(T)
         model.add(pts @ T[:3, :3].T + T[:3, 3], nrm @ T[:3, :3].T)
+    for _ in range(config.refine_rounds if len(scans) > 1 else 0):
+        for i in range(1, len(scans)):
+            others = np.vstack([f @ P[:3, :3].T + P[:3, 3]
+                                for j, (f, P) in enumerate(zip(fine, poses, strict=True)) if j != i])
+            others = VoxelDownsample(config.model_voxel).apply(PointCloud(others)).cloud.points
+            target = PlaneTarget.build(others, estimate_normals(others, config.refine_normal_k))
+            res = point_to_plane_icp(fine[i], target, poses[i], config.icp)  # finer source too
+            poses[i], results[i] = res.T, res
+        degenerate = [i for i, r in enumerate(results) if r is not None and r.is_degenerate]
+    if config.refine_rounds and len(scans) > 1:
+        model = GrowingModel(config.model_voxel, config.normal_k)
+        for f, P in zip(fine, poses, strict=True):
+            model.add(f @ P[:3, :3].T + P[:3, 3], estimate_normals(f, config.normal_k) @ P[:3, :3].T)
     cloud = PointCloud(model.points, {"normal_x": model.normals[:, 0], "normal_y": model.normals[:, 1],
                                       "normal_z": model.normals[:, 2]}, frame)
     return ScanRegistration(poses, results, cloud, degenerate)
