@@ -280,8 +280,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         mount = robot.T_base_frame(robot.neutral(), "boom_mount")[:3, 3]
 
     plans = []
-    for area in areas:
-        surf = fit_surface(area.points, area.normals, area.arch_planes)
+    fitted = [(a, fit_surface(a.points, a.normals, a.arch_planes)) for a in areas]
+    for area, surf in fitted:
         ax = _arch_coordinates(area, surf)
         passes = raster(area.id, surf, ax, params)
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
@@ -328,11 +328,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             covered, tilt, O_noz, runs = best
             mask = np.zeros(len(O_noz), bool)
             if sp.kind == "line" and sp.layer not in speeds:
-                # Embed passes are part of the first layer's material: its lines build only
-                # what the embed passes (timed just before) have not put on the bay.
-                h_embed = (1 - params.rebound) * params.flow_rate_m3_s * t_embed / area_m2
-                h = params.layer_thickness - (h_embed if sp.layer == 0 else 0.0)
-                v = (1 - params.rebound) * params.flow_rate_m3_s / (max(h, 1e-6) * params.spacing)
+                v = (1 - params.rebound) * params.flow_rate_m3_s / (params.layer_thickness * params.spacing)
                 speeds[sp.layer] = float(np.clip(v, params.min_speed, params.max_speed))
             runs = _keep_off_runs(runs, clearance, params.keep_off)
             for s0, s1, Q in runs:

@@ -4,7 +4,8 @@ Each wall is sprayed bottom-up (rebound must not be trapped): the lines of the p
 profile below one side of the apex come first, from the foot up, then the other side from
 its foot up. Layers are offset by half a line spacing, so that the ripple of one layer's
 Gaussian passes falls between the passes of the next. The first layer begins with passes
-along each arch edge, aimed past the flange into the gap behind it.
+along each arch edge, aimed past the flange into the gap behind it; the first layer's lines
+then stop short of the arches by the strip those passes cover.
 """
 
 from __future__ import annotations
@@ -84,8 +85,13 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
     step = params.sample_step
     radius = max(params.sigma_ref, 2 * step)
     x0, x1 = arch_x[0] - params.overrun, arch_x[1] + params.overrun
-    nx = max(int(np.ceil((x1 - x0) / step)), 1) + 1
-    xs = np.linspace(x0, x1, nx)
+    # The first layer's lines leave a strip along each arch to the embed passes: an embed pass
+    # lays (1 - rebound) Q / v_embed of material per metre of arch, which is the first layer's
+    # thickness over a strip e wide.
+    e = 0.0
+    if params.embed_arches:
+        e = (1 - params.rebound) * params.flow_rate_m3_s / (params.embed_speed * params.layer_thickness)
+        e = min(e, 0.3 * (x1 - x0))
     out: list[SprayPass] = []
     forward = True
     for layer in range(params.layers):
@@ -102,6 +108,9 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                     out.append(SprayPass(area_id, "embed", 0, P, N, params.embed_speed,
                                          float("nan"), tuple(float(v) for v in lean)))
         offset = spacing / 2 if layer % 2 == 0 else 0.0
+        lx0, lx1 = (x0 + e, x1 - e) if layer == 0 else (x0, x1)
+        nx = max(int(np.ceil((lx1 - lx0) / step)), 1) + 1
+        xs = np.linspace(lx0, lx1, nx)
         for side in _line_s_values(surf, spacing, offset):
             for s in side:
                 P, N = surf.sample(xs, np.full(nx, s), radius, 2 * params.sigma_ref)

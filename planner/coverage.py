@@ -1,0 +1,172 @@
+"""Coverage: the sprayed thickness a trajectory leaves on a surface (ARCHITECTURE.md's model).
+
+Reference deposition model: nozzle at o with unit axis a; surface point p with unit normal n
+toward the nozzle; v = p - o, d = v . a (> 0), r = |v - d a|, sigma(d) = sigma_ref d / standoff;
+rate = (1 - rebound) Q exp(-r^2 / (2 sigma^2)) / (2 pi sigma^2) max(0, cos theta), cos theta =
+-n . v / |v|. Thickness is the rate integrated over the spray-on time (one sample per dt).
+Only the surface points within ``reach_sigmas`` footprint sigmas of each sample's axis are
+touched, found with a k-d tree, so the cost grows with the sprayed area, not with the surface.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from kinematics.errors import BadInput
+from kinematics.robot import Robot
+from planner.trajectory import JointTrajectory
+
+__all__ = ["BayCoverage", "Coverage", "deposit", "nozzle_poses", "simulate_coverage"]
+
+
+@dataclass(frozen=True)
+class BayCoverage:
+    """Thickness statistics of one bay (area-weighted).
+
+    Attributes:
+        id: bay index; x_range: (x0, x1) [m] along the surface frame's x.
+        area_m2: surface area [m^2]; mean, min, max: thickness [m].
+        within_10pct: share of the area within +-10 % of the target (0..1).
+        spray_time_s: spray-on time aimed into the bay [s]; lower_bound_s: physical least [s].
+    """
+
+    id: int
+    x_range: tuple[float, float]
+    area_m2: float
+    mean: float
+    min: float
+    max: float
+    within_10pct: float
+    spray_time_s: float
+    lower_bound_s: float
+
+    def as_dict(self) -> dict:
+        """The per-bay object of coverage.json."""
+        return {"id": self.id, "x_range": list(self.x_range), "area_m2": round(self.area_m2, 4),
+                "mean": self.mean, "min": self.min, "max": self.max,
+                "within_10pct": round(self.within_10pct, 4), "spray_time_s": round(self.spray_time_s, 3),
+                "lower_bound_s": round(self.lower_bound_s, 3)}
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """A coverage simulation: thickness per surface point [m] and per-bay statistics."""
+
+    thickness: np.ndarray
+    bays: tuple[BayCoverage, ...]
+    target_thickness: float
+    total_time_s: float
+
+    @property
+    def efficiency(self) -> float:
+        """Sum of the bays' lower bounds over the total trajectory time."""
+        return sum(b.lower_bound_s for b in self.bays) / max(self.total_time_s, 1e-9)
+
+    def to_json(self) -> dict:
+        """The coverage.json object of ARCHITECTURE.md."""
+        return {"target_thickness": self.target_thickness, "bays": [b.as_dict() for b in self.bays],
+                "total_time_s": round(self.total_time_s, 3), "efficiency": round(self.efficiency, 4)}
+
+
+def nozzle_poses(traj: JointTrajectory, robot: Robot, spray_only: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nozzle positions and spray axes of the samples (spray-on ones by default), and their index."""
+    if tuple(traj.joint_names) != robot.joint_names:
+        raise BadInput("trajectory", f"joints {list(traj.joint_names)} are not the robot's "
+                       f"{list(robot.joint_names)}")
+    idx = np.flatnonzero(traj.spray_on) if spray_only else np.arange(len(traj.time_from_start))
+    O = np.empty((len(idx), 3))
+    A = np.empty((len(idx), 3))
+    for i, k in enumerate(idx):
+        T = robot.T_base_frame(traj.positions[k])
+        O[i], A[i] = T[:3, 3], T[:3, 2]
+    return O, A, idx
+
+
+def deposit(points: np.ndarray, normals: np.ndarray, O: np.ndarray, A: np.ndarray, dt: float,
+            flow_rate_m3_s: float, rebound: float, sigma_ref: float, standoff: float,
+            reach_sigmas: float = 4.0, chunk: int = 2000,
+            on_progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """Thickness [m] at ``points`` from nozzle samples ``O``, ``A`` each held for ``dt`` [s]."""
+    P = np.asarray(points, float)
+    N = np.asarray(normals, float)
+    if P.ndim != 2 or P.shape[1] != 3 or N.shape != P.shape:
+        raise BadInput("surface", f"points and normals must be (M, 3), got {P.shape}, {N.shape}")
+    tree = cKDTree(P)
+    out = np.zeros(len(P))
+    q = (1 - rebound) * flow_rate_m3_s * dt
+    # The footprint grows with distance: reach at the surface the axis actually meets.
+    for c0 in range(0, len(O), chunk):
+        o, a = O[c0:c0 + chunk], A[c0:c0 + chunk]
+        # where the axis meets the surface: nearest point to the expected hit, then its depth
+        _, nn = tree.query(o + standoff * a)
+        d_hit = np.maximum(np.einsum("ij,ij->i", P[nn] - o, a), 1e-3)
+        radius = reach_sigmas * sigma_ref * d_hit / standoff
+        balls = tree.query_ball_point(o + d_hit[:, None] * a, radius)
+        lens = np.fromiter((len(b) for b in balls), int, len(balls))
+        if lens.sum() == 0:
+            continue
+        cols = np.concatenate([np.asarray(b, dtype=np.int64) for b in balls if len(b)])
+        rows = np.repeat(np.arange(len(balls)), lens)
+        v = P[cols] - o[rows]
+        d = np.einsum("ij,ij->i", v, a[rows])
+        ok = d > 0
+        r2 = np.einsum("ij,ij->i", v, v) - d * d
+        sig = sigma_ref * np.maximum(d, 1e-6) / standoff
+        cos_t = -np.einsum("ij,ij->i", N[cols], v) / np.maximum(np.linalg.norm(v, axis=1), 1e-12)
+        rate = np.exp(-np.maximum(r2, 0) / (2 * sig * sig)) / (2 * np.pi * sig * sig) * np.maximum(cos_t, 0)
+        np.add.at(out, cols[ok], q * rate[ok])
+        if on_progress:
+            on_progress(min(c0 + chunk, len(O)), len(O))
+    return out
+
+
+def simulate_coverage(traj: JointTrajectory, robot: Robot, points: np.ndarray, normals: np.ndarray,
+                      areas: np.ndarray, bays: Sequence[tuple[float, float]] | None = None,
+                      target_thickness: float | None = None, axis: np.ndarray | None = None,
+                      on_progress: Callable[[int, int], None] | None = None) -> Coverage:
+    """Thickness of ``traj`` on a surface and per-bay statistics.
+
+    Args:
+        traj: the trajectory (its ``spray`` block gives Q, rebound, sigma_ref, standoff).
+        robot: for the nozzle's forward kinematics.
+        points, normals: (M, 3) surface in the robot's base frame, normals toward the nozzle.
+        areas: (M,) surface area each point stands for [m^2].
+        bays: x ranges of the bays along ``axis`` (default: the whole surface as one bay).
+        target_thickness: [m] (default: the trajectory's ``spray.target_thickness``).
+        axis: tunnel axis in the base frame (default x).
+    """
+    sp = traj.spray
+    try:
+        Q, reb, sig, so = (float(sp[k]) for k in ("flow_rate_m3_s", "rebound", "sigma_ref", "standoff"))
+    except KeyError as e:
+        raise BadInput("trajectory", f"its spray block lacks {e}") from e
+    target = float(target_thickness if target_thickness is not None else sp.get("target_thickness", 0.1))
+    areas = np.asarray(areas, float)
+    if areas.shape != (len(points),):
+        raise BadInput("areas", f"expected one area per point ({len(points)}), got {areas.shape}")
+    O, A, _ = nozzle_poses(traj, robot)
+    t = deposit(points, normals, O, A, traj.dt, Q, reb, sig, so, on_progress=on_progress)
+    ax = np.array([1.0, 0, 0]) if axis is None else np.asarray(axis, float)
+    x = np.asarray(points, float) @ ax
+    if bays is None:
+        bays = [(float(x.min()), float(x.max()))]
+    hit_x = (O + so * A) @ ax
+    out = []
+    for i, (x0, x1) in enumerate(bays):
+        m = (x >= x0) & (x <= x1)
+        w = areas[m]
+        if not m.any() or w.sum() <= 0:
+            out.append(BayCoverage(i, (x0, x1), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            continue
+        tb = t[m]
+        within = float(w[np.abs(tb - target) <= 0.1 * target].sum() / w.sum())
+        spray_t = float(np.count_nonzero((hit_x >= x0) & (hit_x < x1)) * traj.dt)
+        lb = float(w.sum()) * target / ((1 - reb) * Q)
+        out.append(BayCoverage(i, (float(x0), float(x1)), float(w.sum()), float(np.average(tb, weights=w)),
+                               float(tb.min()), float(tb.max()), within, spray_t, lb))
+    return Coverage(t, tuple(out), target, traj.duration)
