@@ -224,6 +224,7 @@ class Scene:
     spray: SprayConfig = field(default_factory=SprayConfig)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    obstacles: tuple = _f(())  # sim.obstacles.Obstacle records (people, boards, bottles, machines)
     source: str = field(default="<default scene>", compare=False, metadata={"internal": True})
 
     @property
@@ -315,6 +316,10 @@ def _number(v: Any) -> bool:
 
 
 def _check_list(name: str, meta: dict, value: Any, key: str, path: str) -> tuple:
+    if name == "obstacles":
+        from sim.obstacles import parse_obstacles
+
+        return parse_obstacles(value, key, path)
     if not isinstance(value, list | tuple):
         raise BadInput(path, f"{key}: {_fmt(value)} is not allowed; expected a list")
     if name == "scan_joints" or name == "joints":
