@@ -50,10 +50,12 @@ def test_raster_order_bottom_up_zigzag_layers(bay):
         # zig-zag: consecutive lines run in opposite directions along x
         d = np.array([np.sign(sp.surface[-1, 0] - sp.surface[0, 0]) for sp in ls])
         assert np.all(d[1:] == -d[:-1])
-        # every line runs over the flange: past both arch planes by the overrun
+        # second layer: every line runs over the flange, past both arch planes by the overrun;
+        # first layer: the lines leave the strip along each arch that its embed pass lays
+        e = 0.0 if layer else (1 - p.rebound) * p.flow_rate_m3_s / (p.embed_speed * p.layer_thickness)
         for sp in ls:
-            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - p.overrun, abs=1e-6)
-            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + p.overrun, abs=1e-6)
+            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - p.overrun + e, abs=1e-6)
+            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + p.overrun - e, abs=1e-6)
     s0 = sorted(sp.s for sp in lines if sp.layer == 0)
     s1 = sorted(sp.s for sp in lines if sp.layer == 1)
     assert np.median(np.diff(s0)) == pytest.approx(p.spacing, rel=1e-6)

@@ -1,0 +1,107 @@
+"""``sprayplan coverage``: the thickness a trajectory would spray, per bay."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from kinematics.errors import BadInput
+from sprayplan.commands.robot import add_robot_args, load_from_args
+
+__all__ = ["add_parser", "run", "write_thickness_ply"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        "coverage", help="simulate the sprayed thickness of a trajectory (coverage.json and a PLY)",
+        description="Integrate the reference deposition model (docs/ARCHITECTURE.md) over a surface for "
+                    "the spray-on samples of a trajectory file; per bay: area, mean/min/max thickness, "
+                    "share within +-10 % of the target, spray time and its physical lower bound.")
+    p.add_argument("trajectory", type=Path, help="trajectory.json")
+    p.add_argument("--surface", type=Path, required=True,
+                   help="surface cloud or mesh (PLY/PCD/XYZ) in the robot's base frame")
+    p.add_argument("--out", type=Path, required=True, help="coverage.json to write (and <out>.ply beside it)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--bays", default=None, metavar="X0,X1,...", help="bay bounds along x [m]")
+    g.add_argument("--areas", type=Path, default=None, help="spray_areas.json whose arch_x bound the bays")
+    p.add_argument("--target-thickness", type=float, default=None, help="[m] (default: the trajectory's)")
+    add_robot_args(p)
+    p.set_defaults(run=run)
+
+
+def write_thickness_ply(path: Path, points: np.ndarray, thickness: np.ndarray) -> None:
+    """PLY of the surface points with a float ``thickness`` property [m] and colours."""
+    from perception.cloud import PointCloud
+    from perception.io import encode_ply
+    from perception.thickness.colour import thickness_colours
+    from sprayplan.io import write_bytes_atomic
+
+    cloud = PointCloud(points, {"thickness": np.asarray(thickness, float)}, "base_link")
+    write_bytes_atomic(path, encode_ply(cloud, thickness_colours(thickness)))
+
+
+def _surface_with_areas(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points, normals and the area each point stands for [m^2].
+
+    Each point stands for the square of the median neighbour spacing.
+    """
+    from scipy.spatial import cKDTree
+
+    from sprayplan.commands.plan import load_surface
+
+    P, N = load_surface(path)
+    d, _ = cKDTree(P).query(P, k=2)
+    spacing = float(np.median(d[:, 1]))
+    return P, N, np.full(len(P), spacing * spacing)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit code."""
+    from planner.coverage import simulate_coverage
+    from planner.trajectory import JointTrajectory
+    from sprayplan.io import write_json_atomic
+    from sprayplan.progress import ProgressBar
+
+    try:
+        traj = JointTrajectory.from_json(json.loads(args.trajectory.read_text()), str(args.trajectory))
+    except FileNotFoundError:
+        raise BadInput(args.trajectory, "no such file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise BadInput(args.trajectory, f"not JSON: {e}") from e
+    robot = load_from_args(args)
+    P, N, A = _surface_with_areas(args.surface)
+    bays = None
+    if args.bays:
+        try:
+            xs = sorted(float(v) for v in args.bays.split(","))
+        except ValueError:
+            raise BadInput("--bays", f"expected comma-separated metres, got {args.bays!r}") from None
+        if len(xs) < 2:
+            raise BadInput("--bays", "need at least two bounds")
+        bays = list(zip(xs[:-1], xs[1:], strict=True))
+    elif args.areas:
+        from perception.area import areas_from_json
+
+        try:
+            areas = areas_from_json(json.loads(args.areas.read_text()), str(args.areas))
+        except FileNotFoundError:
+            raise BadInput(args.areas, "no such file") from None
+        bays = [a.arch_x for a in areas]
+    bar = ProgressBar("coverage")
+    try:
+        cov = simulate_coverage(traj, robot, P, N, A, bays, args.target_thickness, on_progress=bar.update)
+    finally:
+        bar.close()
+    write_json_atomic(args.out, cov.to_json())
+    write_thickness_ply(args.out.with_suffix(".ply"), P, cov.thickness)
+    print(f"{'bay':>4}{'area m2':>9}{'mean mm':>9}{'min mm':>8}{'max mm':>8}{'+-10%':>7}{'spray s':>9}{'lower s':>9}")
+    for b in cov.bays:
+        print(f"{b.id:>4}{b.area_m2:>9.2f}{b.mean * 1e3:>9.1f}{b.min * 1e3:>8.1f}{b.max * 1e3:>8.1f}"
+              f"{b.within_10pct:>7.0%}{b.spray_time_s:>9.1f}{b.lower_bound_s:>9.1f}")
+    print(f"total {cov.total_time_s:.1f} s, efficiency {cov.efficiency:.3f}; wrote {args.out} and "
+          f"{args.out.with_suffix('.ply')}")
+    return 0
