@@ -1,49 +1,45 @@
-"""``sprayplan demo``: the most complete real job available, end to end."""
+"""``sprayplan demo``: the main job on a synthetic scene, end to end."""
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-import numpy as np
-
 __all__ = ["add_parser", "run"]
-
-STILL_TO_COME = (
-    "still to come: the synthetic tunnel and its sensors (sim), perception of the bays between "
-    "arches, raster path planning with time-optimal trajectories, coverage simulation and the "
-    "report. At this stage the demo shows the robot model and where it can spray."
-)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
-    p = sub.add_parser("demo", help="run the main job on the default synthetic scene",
-                       description="Run the main job. " + STILL_TO_COME)
+    from sprayplan.commands.plan import SPRAY_FLAGS
+
+    p = sub.add_parser(
+        "demo", help="the main job on a synthetic scene: simulate, perceive, plan, coverage, report",
+        description="Simulate a scene (default: 3 bays ahead of the rig), perceive the spray areas from "
+                    "the simulated LiDAR and camera captures, plan and verify the boom trajectory, simulate "
+                    "the sprayed thickness, close the loop with a second scan and a touch-up, and write "
+                    "spray_areas.json, trajectory.json, coverage.json, metrics.json, thickness.ply and "
+                    "report.html into --out.")
     p.add_argument("--scene", type=Path, default=None, help="scene YAML (default scene if omitted)")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="run folder (out/demo)")
+    g = p.add_argument_group("spray parameters (override the scene's spray: block)")
+    for flag, key in SPRAY_FLAGS.items():
+        g.add_argument(flag, dest=key, type=float, default=None)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
-    import time
+    from sprayplan.commands.plan import SPRAY_FLAGS
+    from sprayplan.pipeline import run_demo
 
-    from kinematics.robot import load_robot
-    from sprayplan.commands.robot import format_table, reach_table
-    from sprayplan.io import write_json_atomic
-
-    t0 = time.perf_counter()
-    robot = load_robot()
-    print(robot.summary())
-    rows = reach_table(robot, np.arange(3.0, 18.01, 1.0), 1.5, math.radians(10.0), 0.5)
-    print(format_table(rows, 1.5, 10.0))
-    write_json_atomic(args.out / "metrics.json", {
-        "stages": {"robot_and_reachability_s": time.perf_counter() - t0},
-        "reachability": [{k: v for k, v in r.items() if k != "max_angle_used_deg"
-                          or not math.isnan(v)} for r in rows],
-    })
-    print(f"wrote {args.out / 'metrics.json'}")
-    print(STILL_TO_COME)
-    return 0
+    overrides = {k: getattr(args, k) for k in SPRAY_FLAGS.values() if getattr(args, k, None) is not None}
+    m = run_demo(args.scene, args.out, overrides=overrides)
+    cov = m["coverage"]
+    after = cov.get("after_touch_up", cov)
+    print(f"{'bay':>4}{'within 10 %':>13}{'after touch-up':>16}{'mean mm':>9}")
+    for b, a in zip(cov["bays"], after["bays"], strict=True):
+        print(f"{b['id']:>4}{b['within_10pct']:>13.1%}{a['within_10pct']:>16.1%}{a['mean'] * 1e3:>9.1f}")
+    print(f"efficiency {cov['efficiency']:.3f}; verifier {'OK' if m['verify']['ok'] else 'FAILED'}; "
+          f"stages {m['stages_s']}")
+    print(f"report: {Path(args.out) / 'report.html'}")
+    return 0 if m["verify"]["ok"] else 1

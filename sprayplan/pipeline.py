@@ -1,0 +1,266 @@
+"""The main job, stage by stage: simulate, perceive, plan, verify, coverage, closed loop.
+
+``run_demo`` writes a run folder (ARCHITECTURE.md: spray_areas.json, trajectory.json,
+coverage.json, metrics.json, thickness.ply, report.html) and returns the metrics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from kinematics.errors import SprayplanError
+
+__all__ = ["run_demo", "rock_surface", "touch_up_areas"]
+
+
+def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The simulator's rock (or sprayed) surface in base_link: points, normals, area per point."""
+    P = tunnel.rock_points.reshape(-1, 3)
+    N = tunnel.rock_normals.reshape(-1, 3)
+    ds = np.gradient(tunnel.rock_s)
+    dx = np.gradient(tunnel.rock_x)
+    A = (ds[:, None] * dx[None, :]).reshape(-1)
+    R, t = T_base_world[:3, :3], T_base_world[:3, 3]
+    return P @ R.T + t, N @ R.T, A
+
+
+def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray, target: float,
+                   bays: list[tuple[float, float]], min_points: int = 50) -> tuple[list, float]:
+    """Spray areas of the parts measured under 90 % of the target, one per bay.
+
+    Returns the areas and the median deficit [m] they need.
+    """
+    from perception.area import SprayArea
+
+    under = np.isfinite(measured) & (measured < 0.9 * target)
+    areas = []
+    deficits = []
+    for k, (x0, x1) in enumerate(bays):
+        m = under & (points[:, 0] >= x0) & (points[:, 0] <= x1)
+        if m.sum() < min_points:
+            continue
+        xs = points[m, 0]
+        a, b = float(xs.min()), float(xs.max())
+        if b - a < 0.1:
+            continue
+        planes = np.array([[1.0, 0, 0, -a], [1.0, 0, 0, -b]])
+        areas.append(SprayArea(k, points[m], normals[m], (a, b), planes, 1.0))
+        deficits.append(target - measured[m])
+    deficit = float(np.median(np.concatenate(deficits))) if deficits else 0.0
+    return areas, deficit
+
+
+class _Stages:
+    """Wall time per stage, with a progress line per stage."""
+
+    def __init__(self, verbose: bool) -> None:
+        self.times: dict[str, float] = {}
+        self.verbose = verbose
+
+    def run(self, name: str, fn, *a, **kw):
+        if self.verbose:
+            print(f"[{len(self.times) + 1}] {name} ...", flush=True)
+        t0 = time.perf_counter()
+        out = fn(*a, **kw)
+        self.times[name] = round(time.perf_counter() - t0, 3)
+        if self.verbose:
+            print(f"    {name}: {self.times[name]:.2f} s", flush=True)
+        return out
+
+
+def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool = True,
+             overrides: dict | None = None) -> dict:
+    """Run the whole main job on a (synthetic) scene into ``out_dir``; returns metrics.json."""
+    import sim
+    from kinematics.robot import load_robot
+    from perception.area import areas_to_json
+    from perception.cloud import PointCloud
+    from perception.thickness import measure_thickness
+    from planner.coverage import simulate_coverage
+    from planner.params import SprayParams
+    from planner.plan import plan_areas
+    from planner.verify import verify
+    from sprayplan.commands.coverage import write_thickness_ply
+    from sprayplan.io import write_json_atomic
+    from sprayplan.progress import ProgressBar, progress
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    st = _Stages(verbose)
+    scene = sim.load_scene(scene_path)
+    robot = load_robot()
+    spray = {**asdict(scene.spray), **(overrides or {})}
+    params = SprayParams.from_dict(spray, source="scene spray")
+    world = sim.SimWorld(scene, robot=robot)
+    T_world_base = world.T_world_base
+    T_base_world = np.linalg.inv(T_world_base)
+
+    capture_dir = out / "capture"
+    caps = st.run("simulate", sim.simulate, scene, capture_dir, progress=progress, world=world)
+
+    from perception.detection import ArchDetector
+    from perception.fusion.folder import perceive_folder
+
+    detector = ArchDetector()
+    areas, perception_stats = st.run("perceive", perceive_folder, capture_dir, robot, detector=detector,
+                                     progress=progress)
+    perception_stats["quality"] = _perception_quality(areas, caps.truth, T_base_world)
+    if not areas:
+        raise SprayplanError(f"perception found no spray area in {capture_dir}: "
+                             f"{perception_stats.get('reason', 'see the debug output')}")
+    write_json_atomic(out / "spray_areas.json", areas_to_json(areas))
+
+    # The captures' LiDAR points in base_link, through each capture's forward kinematics: the
+    # surface the boom keeps off, and the "before" scan of the closed loop.
+    before_pts = _scans_in_base(robot, caps.joints, caps.scans)
+
+    bar = ProgressBar("planning passes")
+    try:
+        plan = st.run("plan", plan_areas, areas, robot, params, on_progress=bar.update,
+                      keep_off_points=before_pts)
+    finally:
+        bar.close()
+    traj = plan.trajectory
+    write_json_atomic(out / "trajectory.json", traj.to_json(), compact=True)
+
+    tunnel = world.tunnel
+    P, N, A = rock_surface(tunnel, T_base_world)
+    bays = [tuple(float(v) for v in b["x_range"]) for b in caps.truth["bays"]]
+    bays_base = [((T_base_world @ [x0, 0, 0, 1])[0], (T_base_world @ [x1, 0, 0, 1])[0]) for x0, x1 in bays]
+    rep = st.run("verify", verify, traj, robot, P, N, params.standoff, max_angle_deg=params.max_angle_deg,
+                 keep_off=params.keep_off, geometry_stride=2)
+
+    bar = ProgressBar("coverage")
+    try:
+        cov = st.run("coverage", simulate_coverage, traj, robot, P, N, A, bays_base,
+                     params.target_thickness, on_progress=bar.update)
+    finally:
+        bar.close()
+
+    # Closed loop: spray the simulated rock, scan again, measure, touch up what is thin.
+    def closed_loop():
+        sprayed = tunnel.sprayed(cov.thickness.reshape(tunnel.rock_shape))
+        w2 = world.with_tunnel(sprayed)
+        after = [w2.scan(q, capture=100 + i) for i, q in enumerate(caps.joints)]
+        after_pts = _scans_in_base(robot, caps.joints, after)
+        res = measure_thickness(PointCloud(before_pts, frame="base_link"),
+                                PointCloud(after_pts, frame="base_link"))
+        measured = np.asarray(res.thickness)
+        # the measurement against the simulated truth: thickness of the nearest rock vertex
+        from scipy.spatial import cKDTree
+
+        _, nn = cKDTree(P).query(before_pts)
+        ok = np.isfinite(measured)
+        err = np.abs(measured[ok] - cov.thickness[nn[ok]])
+        # normals of the thickness tool point from the before toward the after surface: inward
+        t_areas, deficit = touch_up_areas(before_pts, np.asarray(res.normals), measured,
+                                          params.target_thickness, [a.arch_x for a in areas])
+        out_d: dict = {"measured_points": int(ok.sum()),
+                       "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,
+                       "measured_p95_error_mm": round(float(np.percentile(err, 95)) * 1e3, 2) if len(err) else None,
+                       "touch_up_areas": len(t_areas), "deficit_m": round(deficit, 4)}
+        cov2 = cov
+        traj2 = None
+        if t_areas and deficit > 0.002:
+            p2 = params.replace(target_thickness=max(deficit, 0.005), embed_arches=False,
+                                layer_max=max(deficit, 0.005))
+            try:
+                plan2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts)
+                traj2 = plan2.trajectory
+                extra = simulate_coverage(traj2, robot, P, N, A, bays_base, params.target_thickness)
+                from planner.coverage import Coverage
+
+                thick = cov.thickness + extra.thickness
+                cov2 = _restat(Coverage(thick, cov.bays, cov.target_thickness, traj.duration + traj2.duration),
+                               P, A, bays_base, params, traj, traj2)
+            except SprayplanError as e:
+                out_d["touch_up_error"] = str(e)
+        return measured, out_d, cov2, traj2
+
+    measured, loop, cov_after, traj2 = st.run("closed loop", closed_loop)
+    write_thickness_ply(out / "thickness.ply", P, cov_after.thickness)
+    cov_json = cov.to_json()
+    cov_json["after_touch_up"] = cov_after.to_json()
+    write_json_atomic(out / "coverage.json", cov_json)
+
+    metrics = {
+        "scene": str(scene_path) if scene_path else "default",
+        "stages_s": st.times,
+        "perception": perception_stats,
+        "plan": {"total_time_s": plan.total_time_s, "efficiency": round(plan.efficiency, 4),
+                 "bays": [b.as_dict() for b in plan.bays]},
+        "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst,
+                   "spray_samples": rep.spray_samples},
+        "coverage": cov_json,
+        "closed_loop": loop,
+        "spray": params.as_dict(),
+        "thickness_grid": {"ns": int(tunnel.rock_shape[0]), "nx": int(tunnel.rock_shape[1]),
+                           "s": np.round(tunnel.rock_s, 4).tolist(), "x": np.round(P.reshape(
+                               tunnel.rock_shape + (3,))[0, :, 0], 4).tolist()},
+    }
+    if traj2 is not None:
+        metrics["closed_loop"]["touch_up_time_s"] = traj2.duration
+    write_json_atomic(out / "metrics.json", _finite(metrics))
+    from sprayplan.report import write_report
+
+    st.run("report", write_report, out)
+    metrics["stages_s"] = st.times
+    write_json_atomic(out / "metrics.json", _finite(metrics))
+    return metrics
+
+
+def _perception_quality(areas, truth: dict, T_base_world: np.ndarray) -> dict:
+    """Perceived bays against the simulator's truth: arch plane x errors, bays found."""
+    arches_world = sorted(float(a["x"]) for a in truth.get("arches", []))
+    arches = [float((T_base_world @ [x, 0, 0, 1])[0]) for x in arches_world]
+    errs = []
+    for a in areas:
+        for x in a.arch_x:
+            if arches:
+                errs.append(min(abs(x - xa) for xa in arches))
+    return {"bays_true": len(truth.get("bays", [])), "bays_found": len(areas),
+            "arch_face_error_m": {"note": "distance of each perceived bounding plane to the nearest arch centre",
+                                  "median": float(np.median(errs)) if errs else None,
+                                  "max": float(np.max(errs)) if errs else None}}
+
+
+def _scans_in_base(robot, joints, scans) -> np.ndarray:
+    """All scans' points in base_link, each through FK of its capture's joints (N, 3)."""
+    out = []
+    for q, s in zip(joints, scans, strict=True):
+        T = robot.T_base_frame(q, "lidar")
+        out.append(np.asarray(s.points, float) @ T[:3, :3].T + T[:3, 3])
+    return np.concatenate(out)
+
+
+def _restat(cov, P, A, bays, params, traj, traj2):
+    """Per-bay statistics of a summed thickness field (spray times of both trajectories)."""
+    from planner.coverage import BayCoverage, Coverage
+
+    target = params.target_thickness
+    out = []
+    for b, (x0, x1) in zip(cov.bays, bays, strict=True):
+        m = (P[:, 0] >= x0) & (P[:, 0] <= x1)
+        w, tb = A[m], cov.thickness[m]
+        within = float(w[np.abs(tb - target) <= 0.1 * target].sum() / w.sum())
+        out.append(BayCoverage(b.id, b.x_range, b.area_m2, float(np.average(tb, weights=w)), float(tb.min()),
+                               float(tb.max()), within, b.spray_time_s, b.lower_bound_s))
+    return Coverage(cov.thickness, tuple(out), target, traj.duration + traj2.duration)
+
+
+def _finite(obj):
+    """Replace NaN/inf by None so that the JSON is valid."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, (np.floating, np.integer)):
+        return _finite(obj.item())
+    return obj

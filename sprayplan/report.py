@@ -1,0 +1,204 @@
+"""``report.html``: one self-contained page for a finished run folder (no network at view time)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from kinematics.errors import BadInput
+
+__all__ = ["build_report", "write_report"]
+
+_CSS = """body{font-family:system-ui,sans-serif;margin:24px;max-width:1200px;color:#222}
+h1{font-size:22px}h2{font-size:18px;margin-top:28px;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
+th{background:#f3f3f3}.ok{color:#070}.bad{color:#a00}.small{color:#666;font-size:12px}
+canvas{border:1px solid #ccc;background:#fcfcfc}"""
+
+_VIEW3D = """(function(){const d=JSON.parse(document.getElementById('pts').textContent);
+const c=document.getElementById('view3d'),g=c.getContext('2d');let yaw=-0.9,pitch=0.35,drag=null;
+function draw(){g.clearRect(0,0,c.width,c.height);
+const cy=Math.cos(yaw),sy=Math.sin(yaw),cp=Math.cos(pitch),sp=Math.sin(pitch);
+const s=c.height/11,ox=c.width/2,oy=c.height*0.62;
+for(const layer of d){g.fillStyle=layer.color;for(let i=0;i<layer.p.length;i+=3){
+const x=layer.p[i]-d[0].cx,y=layer.p[i+1],z=layer.p[i+2]-3.5;const u=cy*x-sy*y,v=sy*x+cy*y;const w=cp*z-sp*v;
+g.fillRect(ox+u*s,oy-w*s,layer.r,layer.r);}}}
+c.onmousedown=e=>{drag=[e.clientX,e.clientY]};window.onmouseup=()=>{drag=null};
+c.onmousemove=e=>{if(!drag)return;yaw+=(e.clientX-drag[0])*0.01;pitch+=(e.clientY-drag[1])*0.01;drag=[e.clientX,e.clientY];draw()};
+draw();})();"""
+
+
+def _png_b64(img: np.ndarray) -> str:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise BadInput("report", "could not encode an image")
+    return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode("ascii")
+
+
+def _heatmap(T: np.ndarray, lo: float, hi: float, scale: int = 3) -> np.ndarray:
+    import cv2
+
+    u = np.clip((np.nan_to_num(T, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1)
+    img = cv2.applyColorMap((u * 255).astype(np.uint8), cv2.COLORMAP_JET)
+    img[~np.isfinite(T)] = 200
+    return cv2.resize(img[::-1], (img.shape[1] * scale, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+
+
+def _colorbar(lo: float, hi: float) -> str:
+    import cv2
+
+    bar = cv2.applyColorMap(np.tile(np.linspace(0, 255, 256).astype(np.uint8), (16, 1)), cv2.COLORMAP_JET)
+    return (f'<div><span>{lo * 1e3:.0f} mm</span> <img src="{_png_b64(bar)}" width="256" height="16"> '
+            f'<span>{hi * 1e3:.0f} mm</span></div>')
+
+
+def _svg_series(t: np.ndarray, y: np.ndarray, lo: float, hi: float, title: str, unit: str,
+                w: int = 560, h: int = 120) -> str:
+    span = max(hi - lo, 1e-9)
+    ymin, ymax = lo - 0.1 * span, hi + 0.1 * span
+    k = max(len(t) // 1500, 1)
+    tt, yy = t[::k], y[::k]
+    X = (tt - tt[0]) / max(tt[-1] - tt[0], 1e-9) * (w - 50) + 45
+    Y = h - 15 - (yy - ymin) / (ymax - ymin) * (h - 25)
+    pts = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(X, Y, strict=True))
+    ylo = h - 15 - (lo - ymin) / (ymax - ymin) * (h - 25)
+    yhi = h - 15 - (hi - ymin) / (ymax - ymin) * (h - 25)
+    return (f'<svg width="{w}" height="{h}" xmlns="http://www.w3.org/2000/svg">'
+            f'<text x="45" y="11" font-size="11">{html.escape(title)} [{unit}]</text>'
+            f'<line x1="45" x2="{w - 5}" y1="{ylo:.1f}" y2="{ylo:.1f}" stroke="#d33" stroke-dasharray="4"/>'
+            f'<line x1="45" x2="{w - 5}" y1="{yhi:.1f}" y2="{yhi:.1f}" stroke="#d33" stroke-dasharray="4"/>'
+            f'<text x="2" y="{yhi + 4:.1f}" font-size="10">{hi:.2f}</text>'
+            f'<text x="2" y="{ylo + 4:.1f}" font-size="10">{lo:.2f}</text>'
+            f'<polyline fill="none" stroke="#246" stroke-width="1" points="{pts}"/></svg>')
+
+
+def _table(rows: list[list], head: list[str]) -> str:
+    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
+    b = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{h}</tr>{b}</table>"
+
+
+def _load(run: Path, name: str) -> dict:
+    path = run / name
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise BadInput(path, "missing: is this a finished run folder (sprayplan demo --out DIR)?") from None
+    except json.JSONDecodeError as e:
+        raise BadInput(path, f"not JSON: {e}") from e
+
+
+def build_report(run_dir: str | Path) -> str:
+    """The report page of a run folder as HTML text."""
+    from kinematics.robot import load_robot
+    from perception.io import read_ply
+    from planner.trajectory import JointTrajectory
+
+    run = Path(run_dir)
+    metrics = _load(run, "metrics.json")
+    cov = _load(run, "coverage.json")
+    traj = JointTrajectory.from_json(_load(run, "trajectory.json"), str(run / "trajectory.json"))
+    areas = _load(run, "spray_areas.json")
+    ply = read_ply(run / "thickness.ply")
+    thick = np.asarray(ply.fields["thickness"], float)
+    target = float(cov["target_thickness"])
+    parts = [f"<h1>sprayplan run: {html.escape(str(metrics.get('scene', '')))}</h1>",
+             f"<p class='small'>run folder {html.escape(run.name)}; trajectory {traj.duration:.1f} s, "
+             f"spray on {traj.spray_time:.1f} s; target {target * 1e3:.0f} mm</p>"]
+    # summary per bay
+    after = cov.get("after_touch_up", cov)
+    rows = []
+    for b, a in zip(cov["bays"], after["bays"], strict=True):
+        rows.append([b["id"], f"{b['area_m2']:.2f}", f"{b['mean'] * 1e3:.1f}", f"{b['min'] * 1e3:.1f}",
+                     f"{b['max'] * 1e3:.1f}", f"{b['within_10pct']:.1%}", f"{a['within_10pct']:.1%}",
+                     f"{b['spray_time_s']:.0f}", f"{b['lower_bound_s']:.0f}"])
+    parts.append("<h2>Thickness per bay</h2>" + _table(rows, ["bay", "area m2", "mean mm", "min mm", "max mm",
+                 "within 10 %", "after touch-up", "spray s", "lower bound s"]))
+    parts.append(f"<p>efficiency (lower bounds / trajectory time): {cov['efficiency']:.3f}</p>")
+    # verifier
+    ver = metrics.get("verify", {})
+    ok = ver.get("ok")
+    vrows = [[k, ver.get("violations", {}).get(k, 0), f"{v:.4g}"] for k, v in ver.get("worst", {}).items()]
+    parts.append(f"<h2>Verifier: <span class='{'ok' if ok else 'bad'}'>{'OK' if ok else 'FAILED'}</span></h2>"
+                 + _table(vrows, ["check", "violations", "worst"]))
+    # 3-D view
+    robot = load_robot()
+    spray_idx = np.flatnonzero(traj.spray_on)[::25]
+    noz = np.array([robot.T_base_frame(traj.positions[k])[:3, 3] for k in spray_idx]).reshape(-1, 3)
+    sub = ply.points[:: max(len(ply.points) // 6000, 1)]
+    colors = ["#777", "#1a6", "#d62", "#26d", "#a3a"]
+    layers = [{"color": "#bbb", "r": 1.5, "cx": float(np.mean([a["arch_x"][0] for a in areas["areas"]] or [10])),
+               "p": np.round(sub, 2).ravel().tolist()}]
+    for i, a in enumerate(areas["areas"]):
+        pts = np.asarray(a["points"])[:: max(len(a["points"]) // 1500, 1)]
+        layers.append({"color": colors[(i + 1) % len(colors)], "r": 2, "p": np.round(pts, 2).ravel().tolist()})
+    layers.append({"color": "#000", "r": 2, "p": np.round(noz, 2).ravel().tolist()})
+    parts.append("<h2>Tunnel section, spray areas and nozzle path (drag to rotate)</h2>"
+                 "<canvas id='view3d' width='900' height='520'></canvas>"
+                 f"<script id='pts' type='application/json'>{json.dumps(layers)}</script>"
+                 f"<script>{_VIEW3D}</script><p class='small'>grey: rock surface; colours: perceived "
+                 "spray areas; black: nozzle positions while spraying</p>")
+    # thickness maps, unrolled along the profile
+    grid = metrics.get("thickness_grid")
+    if grid:
+        T = thick.reshape(grid["ns"], grid["nx"])
+        xs = np.asarray(grid["x"])
+        lo, hi = 0.5 * target, 1.5 * target
+        imgs = []
+        for b in after["bays"]:
+            m = (xs >= b["x_range"][0]) & (xs <= b["x_range"][1])
+            imgs.append(f"<figure style='display:inline-block'><img src='{_png_b64(_heatmap(T[:, m], lo, hi))}'>"
+                        f"<figcaption>bay {b['id']}: x {b['x_range'][0]:.2f}-{b['x_range'][1]:.2f} m "
+                        f"(horizontal), profile foot to foot (vertical)</figcaption></figure>")
+        parts.append("<h2>Thickness maps after touch-up (unrolled along the profile)</h2>" + _colorbar(lo, hi)
+                     + "".join(imgs))
+    # joints against limits
+    t = traj.time_from_start
+    svgs = []
+    for j, name in enumerate(traj.joint_names):
+        lim = traj.limits.get(name, {})
+        lo, hi = lim.get("position", [traj.positions[:, j].min(), traj.positions[:, j].max()])
+        svgs.append(_svg_series(t, traj.positions[:, j], lo, hi, f"{name} position", "rad or m"))
+        v = lim.get("velocity", float(np.abs(traj.velocities[:, j]).max()))
+        svgs.append(_svg_series(t, traj.velocities[:, j], -v, v, f"{name} velocity", "/s"))
+    parts.append("<h2>Joints against their limits (dashed)</h2>" + "".join(svgs))
+    # time budget
+    plan = metrics.get("plan", {})
+    trows = []
+    bay_total = 0.0
+    for b in plan.get("bays", []):
+        bay_total += b["time_s"]
+        trows.append([b["area_id"], f"{b['spray_time_s']:.0f}", f"{b['time_s'] - b['spray_time_s']:.0f}",
+                      f"{b['lower_bound_s']:.0f}", f"{b['efficiency']:.3f}"])
+    parts.append("<h2>Time budget</h2>" + _table(trows, ["bay", "spray s", "turnarounds and moves s",
+                                                      "physical bound s", "efficiency"])
+                 + f"<p>transfers (approach, between bays, retreat): {traj.duration - bay_total:.0f} s</p>")
+    # reachability
+    rrows = []
+    for b in plan.get("bays", []):
+        rrows.append([b["area_id"], f"{b.get('unreachable_m2', 0):.2f}", len(b.get("unreachable", [])),
+                      f"{b.get('max_angle_deg', 0):.1f}", b.get("suggestion", "") or "-"])
+    parts.append("<h2>Reachability</h2>" + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
+                                                       "suggestion"]))
+    # perception quality and closed loop
+    parts.append("<h2>Perception against simulator truth</h2><pre>"
+                 + html.escape(json.dumps(metrics.get("perception", {}), indent=1)[:4000]) + "</pre>")
+    parts.append("<h2>Closed loop (second scan, measured thickness, touch-up)</h2><pre>"
+                 + html.escape(json.dumps(metrics.get("closed_loop", {}), indent=1)) + "</pre>")
+    parts.append("<h2>Stage wall times</h2>" + _table([[k, f"{v:.2f}"] for k, v in metrics.get("stages_s", {}).items()],
+                                                     ["stage", "s"]))
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>sprayplan report</title>"
+            f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>")
+
+
+def write_report(run_dir: str | Path) -> Path:
+    """Write ``report.html`` into the run folder (atomically); returns its path."""
+    from sprayplan.io import write_text_atomic
+
+    return write_text_atomic(Path(run_dir) / "report.html", build_report(run_dir))
