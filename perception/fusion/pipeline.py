@@ -1,0 +1,371 @@
+"""One capture (a scan and an image) to bay observations (seed 000, III.B.2-3).
+
+Stages, each timed: ``detect`` (the arch detector, or boxes given), ``lines`` (each box refined
+to the arch's two edges, perception.lines), ``project`` (the scan into the image), ``select``
+(points between the facing edges of adjacent arches), ``cluster`` (Kd-tree Euclidean
+clustering, d_th), ``normals``, ``planes`` (the arch planes) and ``transform`` (into the frame
+given, ``base_link`` through the boom's FK).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kinematics.errors import BadInput
+from perception.camera import Calibration
+from perception.fusion.arch_plane import ArchPlane, arch_scatter, common_normal, fit_arch_plane, flange_plane
+from perception.fusion.clustering import euclidean_clusters
+from perception.fusion.projection import Projection, project_cloud
+from perception.lines import ArchEdges, LineConfig, box_edges, refine_box
+
+__all__ = ["BayObservation", "CaptureResult", "FusionConfig", "perceive_capture"]
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Parameters of fusion and clustering, with their defaults.
+
+    d_th: the seed's clustering radius threshold [m]: points closer than this are one cluster.
+        0.3 m joins the VLP-16's rings (2 deg apart: 0.1 m at 3 m, 0.28 m at 8 m) and parts
+        bodies standing clear of the rock (pipes, ducts: >= 0.2 m inside the arches + gap).
+    min_cluster_share: clusters with at least this share of the largest cluster's points are
+        kept with it (a bay cut in two by an occlusion shadow).
+    min_bay_points: fewer found points than this: no bay.
+    voxel: output point spacing [m] (points and normals averaged per voxel).
+    normal_k: neighbours of the PCA normal of each output point (16 voxels of 5 cm span the
+        VLP-16's neighbouring rings).
+    min_depth: points closer than this in front of the camera count as behind it [m].
+    edge_step_px: sample spacing along an arch's edges for its plane [px].
+    depth_radius_px: LiDAR points within this many pixels give an edge sample its depth.
+    flange_margin_px: an arch's LiDAR hits are searched this far beyond its image edges [px].
+    min_flange_hits: fewer hits on an arch's flange than this (a ring grazing it): its plane
+        comes from its image edges at the rock's depth instead.
+    refine_lines: False: the detector's boxes are the arches' edges (the seed's "without LSD").
+    lines: the line refinement's parameters.
+    """
+
+    d_th: float = 0.3
+    min_cluster_share: float = 0.2
+    min_bay_points: int = 30
+    voxel: float = 0.05
+    normal_k: int = 16
+    min_depth: float = 0.1
+    edge_step_px: float = 8.0
+    depth_radius_px: float = 25.0
+    flange_margin_px: float = 6.0
+    min_flange_hits: int = 40
+    refine_lines: bool = True
+    lines: LineConfig = field(default_factory=LineConfig)
+
+    def validate(self) -> FusionConfig:
+        """Raise ``BadInput`` unless every value is in range; returns self."""
+        for name in ("d_th", "voxel", "edge_step_px", "depth_radius_px"):
+            if not getattr(self, name) > 0:
+                raise BadInput("fusion config", f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.min_cluster_share <= 1:
+            raise BadInput("fusion config", f"min_cluster_share must be in [0, 1], got {self.min_cluster_share}")
+        if self.min_bay_points < 3 or self.normal_k < 3:
+            raise BadInput("fusion config", "min_bay_points and normal_k must be >= 3")
+        return self
+
+
+@dataclass(frozen=True)
+class BayObservation:
+    """The points between two adjacent arches of one image.
+
+    left, right: the arches' indices in ``CaptureResult.arches`` (image order); points,
+    normals: (N, 3) voxel-averaged surface points [m] and unit normals toward the sensor, in
+    the result's frame; raw_index: indices into the scan of the points found; candidates: the
+    points between the edges before clustering; score in [0, 1].
+    """
+
+    left: int
+    right: int
+    points: np.ndarray
+    normals: np.ndarray
+    raw_index: np.ndarray
+    candidates: int
+    score: float
+
+
+@dataclass(frozen=True)
+class CaptureResult:
+    """What one capture gave.
+
+    Arches in image order, their planes (None where not estimated), bays, the projection,
+    per-stage times [s] and, when no bay was found, the reason.
+    """
+
+    frame: str
+    arches: list[ArchEdges]
+    planes: list[ArchPlane | None]
+    bays: list[BayObservation]
+    projection: Projection | None
+    times: dict[str, float]
+    reason: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray) -> np.ndarray:
+    """PCA normals of the k nearest points, flipped toward ``towards`` (the sensor)."""
+    from scipy.spatial import cKDTree
+
+    k = min(k, len(points))
+    _, idx = cKDTree(points).query(points, k=k)
+    nb = points[idx.reshape(len(points), k)]
+    d = nb - nb.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", d, d)
+    n = np.linalg.eigh(cov)[1][:, :, 0]
+    flip = np.einsum("ij,ij->i", towards - points, n) < 0
+    n[flip] *= -1
+    return n
+
+
+def _edge_points(edges: ArchEdges, which: int, cfg: FusionConfig, calib: Calibration,
+                 depth_a: np.ndarray, depth_z: np.ndarray) -> np.ndarray:
+    """3-D points (K, 3) in ``lidar`` along one edge (0: lo, 1: hi).
+
+    Depth (camera z) at an edge sample: the rock hits beside the arch, binned by their
+    position a along the arch (median per ``edge_step_px`` bin) and interpolated linearly in
+    a; the rings cross an arch at a few places only. Samples farther than
+    ``depth_radius_px`` beyond the outermost hit are left out.
+    """
+    a0, a1 = edges.a_range
+    a = np.arange(a0 + cfg.edge_step_px / 2, a1, cfg.edge_step_px)
+    c = edges.bounds(a)[which]
+    uv = edges.to_image(a, c)
+    cam = calib.camera
+    ok = (uv[:, 0] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= cam.height - 1)
+    ok &= (a >= depth_a.min() - cfg.depth_radius_px) & (a <= depth_a.max() + cfg.depth_radius_px)
+    if not ok.any():
+        return np.zeros((0, 3))
+    bins = np.floor(depth_a / cfg.edge_step_px).astype(int)
+    ub, inv = np.unique(bins, return_inverse=True)
+    zb = np.array([np.median(depth_z[inv == k]) for k in range(len(ub))])
+    ab = (ub + 0.5) * cfg.edge_step_px
+    z = np.interp(a[ok], ab, zb)
+    P_cam = cam.backproject(uv[ok], depth=z)
+    T = calib.T_lidar_camera
+    return P_cam @ T[:3, :3].T + T[:3, 3]
+
+
+def _lift(points: np.ndarray, tree, rock_p: np.ndarray, rock_n: np.ndarray, height: float,
+          calib: Calibration) -> np.ndarray:
+    """Rock-level points moved back along their camera rays to ``height`` [m] above the rock."""
+    if height <= 0 or len(points) == 0:
+        return points
+    origin = calib.T_lidar_camera[:3, 3]
+    r = points - origin
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    _, k = tree.query(points)
+    cos = np.clip(-np.einsum("ij,ij->i", r, rock_n[k]), 0.2, 1.0)
+    return points - r * (height / cos)[:, None]
+
+
+def _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg) -> list[ArchPlane | None]:
+    """Centre planes (``lidar``) of the arches beside a found bay; one normal for all."""
+    from scipy.spatial import cKDTree
+
+    planes: list[ArchPlane | None] = [None] * len(arches)
+    if not bay_lidar:
+        return planes
+    rock_p = np.concatenate([p for *_, p, _ in bay_lidar])
+    rock_n = np.concatenate([n for *_, n in bay_lidar])
+    tree = cKDTree(rock_p)
+    needed = sorted({j for i, *_ in bay_lidar for j in (i, i + 1)})
+    flanges, heights = {}, []
+    for j in needed:
+        # widened: hits at the flange's far edge fall a pixel or two outside the image edge
+        # (parallax, edge noise), and clipping them would pull the centre toward the near side
+        m = cfg.flange_margin_px
+        band = np.flatnonzero(inside[j] & (c >= lo[j] - m) & (c <= hi[j] + m))
+        if len(band) >= 10:  # the hits standing farthest out of the rock: the inner flange
+            P = pts[proj.index[band]]
+            _, k = tree.query(P)
+            h = np.einsum("ij,ij->i", P - rock_p[k], rock_n[k])
+            top = np.quantile(h, 0.95)
+            flanges[j] = P[(h > 0.5 * top) & (h > 0.03)]
+            if len(flanges[j]) >= cfg.min_flange_hits:
+                heights.append(float(np.median(h[(h > 0.5 * top) & (h > 0.03)])))
+    height = float(np.median(heights)) if heights else 0.0
+    found, scat = {}, []
+    c_pp = calib.camera.K[1, 2] if arches[0].horizontal else calib.camera.K[0, 2]
+    for j in needed:
+        half = 0.5 * (hi[j] - lo[j]) + cfg.depth_radius_px
+        rock = np.flatnonzero(inside[j] & (np.abs(c - 0.5 * (lo[j] + hi[j])) < half)
+                              & ((c < lo[j] - cfg.flange_margin_px) | (c > hi[j] + cfg.flange_margin_px)))
+        if len(rock) < 3:
+            continue
+        da, dz = a[rock], proj.points_camera[rock, 2]
+        e_lo = _edge_points(arches[j], 0, cfg, calib, da, dz)
+        e_hi = _edge_points(arches[j], 1, cfg, calib, da, dz)
+        scat.append(arch_scatter(e_lo, e_hi))
+        if len(flanges.get(j, ())) >= cfg.min_flange_hits:
+            found[j] = ("flange", flanges[j])
+        elif len(e_lo) >= 2 and len(e_hi) >= 2:
+            # seen obliquely, the edge nearer the image centre is the outer flange at the rock,
+            # the other the inner flange, ``height`` in front of it
+            far_lo = float(np.median(np.abs(lo[j][inside[j]] - c_pp))) > float(np.median(np.abs(hi[j][inside[j]] - c_pp)))
+            if far_lo:
+                e_lo = _lift(e_lo, tree, rock_p, rock_n, height, calib)
+            else:
+                e_hi = _lift(e_hi, tree, rock_p, rock_n, height, calib)
+            found[j] = ("edges", (e_lo, e_hi))
+    if not found:
+        return planes
+    n_common = common_normal(scat, rock_n)
+    for j, (kind, v) in found.items():
+        planes[j] = flange_plane(v, n_common) if kind == "flange" else fit_arch_plane(v[0], v[1], n_common)
+    return planes
+
+
+def _transform_plane(p: ArchPlane, T: np.ndarray) -> ArchPlane:
+    n = T[:3, :3] @ p.normal
+    return ArchPlane(n, float(p.d - n @ T[:3, 3]), T[:3, :3] @ p.centre + T[:3, 3], p.samples, p.from_arch)
+
+
+def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibration, *,
+                     detector=None, boxes=None, scores=None, T_frame_lidar: np.ndarray | None = None,
+                     frame: str = "lidar", config: FusionConfig | None = None,
+                     source: str = "capture", calib_source: str = "calib.yaml") -> CaptureResult:
+    """Bays of one capture.
+
+    Args:
+        points_lidar: (N, 3) scan in ``lidar`` [m].
+        image: the camera image (grey or BGR uint8), of the calibration's size.
+        calib: camera model and ``T_lidar_camera``.
+        detector: an object with ``detect(image) -> [Detection]`` (perception.detection.ArchDetector);
+            or ``boxes`` (K, 4) ``[x1, y1, x2, y2]`` [px] with optional ``scores`` (K,).
+        T_frame_lidar: 4x4 pose of the LiDAR in ``frame`` (base_link: ``robot.T_base_frame(q, "lidar")``).
+        source, calib_source: names for messages.
+
+    Raises:
+        BadInput: image size differs from the calibration, points not (N, 3), or every point
+            behind the camera (a wrong ``T_lidar_camera``).
+
+    """
+    cfg = (config or FusionConfig()).validate()
+    times: dict[str, float] = {}
+    t = time.perf_counter()
+    cam = calib.camera
+    img = np.asarray(image)
+    if img.ndim not in (2, 3) or img.shape[0] != cam.height or img.shape[1] != cam.width:
+        raise BadInput(source, f"image is {img.shape[1] if img.ndim > 1 else '?'}x{img.shape[0]} px but "
+                               f"{calib_source} is for {cam.width}x{cam.height}; use the calibration of "
+                               "this camera and resolution")
+    pts = np.asarray(points_lidar, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise BadInput(source, f"points must be (N, 3), got {pts.shape}")
+    T = np.eye(4) if T_frame_lidar is None else np.asarray(T_frame_lidar, dtype=float)
+
+    def empty(reason: str, arches=(), proj=None) -> CaptureResult:
+        return CaptureResult(frame, list(arches), [None] * len(arches), [], proj, times, reason)
+
+    if detector is not None:
+        dets = detector.detect(img)
+        bx = np.array([d.box for d in dets], dtype=float).reshape(-1, 4)
+        sc = np.array([d.score for d in dets], dtype=float)
+    elif boxes is not None:
+        bx = np.asarray(boxes, dtype=float).reshape(-1, 4)
+        sc = np.ones(len(bx)) if scores is None else np.asarray(scores, dtype=float).reshape(-1)
+    else:
+        raise BadInput(source, "give a detector or boxes")
+    times["detect"] = time.perf_counter() - t
+    if len(bx) == 0:
+        return empty(f"{source}: no arch detected in the image")
+
+    t = time.perf_counter()
+    horizontal = bool(np.sum((bx[:, 2] - bx[:, 0]) - (bx[:, 3] - bx[:, 1])) >= 0)
+    if cfg.refine_lines:
+        arches = [refine_box(img, b, horizontal, s, cfg.lines) for b, s in zip(bx, sc, strict=True)]
+    else:
+        arches = [box_edges(b, horizontal, s) for b, s in zip(bx, sc, strict=True)]
+    centre_c = [float(np.mean(e.bounds(np.array(e.a_range))[0] + e.bounds(np.array(e.a_range))[1]) / 2)
+                for e in arches]
+    arches = [arches[i] for i in np.argsort(centre_c)]
+    times["lines"] = time.perf_counter() - t
+    if len(arches) < 2:
+        return empty(f"{source}: one arch only; a bay needs two adjacent arches", arches)
+
+    t = time.perf_counter()
+    proj = project_cloud(pts, calib, cfg.min_depth)
+    times["project"] = time.perf_counter() - t
+    if len(pts) and proj.behind == len(pts):
+        raise BadInput(calib_source, f"every one of the {len(pts)} LiDAR points of {source} is behind "
+                                     "the camera; T_lidar_camera is wrong (camera_optical looks along "
+                                     "its z axis)")
+    if len(proj.index) == 0:
+        return empty(f"{source}: no LiDAR point lands in the image", arches, proj)
+
+    t = time.perf_counter()
+    a, c = arches[0].from_image(proj.uv)
+    inside, lo, hi = [], [], []
+    for e in arches:
+        a0, a1 = e.a_range
+        inside.append((a >= a0) & (a <= a1))
+        b = e.bounds(a)
+        lo.append(b[0])
+        hi.append(b[1])
+    candidates = []
+    notes: list[str] = []
+    for i in range(len(arches) - 1):
+        both = inside[i] & inside[i + 1]
+        if not both.any():
+            continue
+        gap = np.median(lo[i + 1][both] - hi[i][both])
+        if not gap > 0:
+            notes.append(f"arches {i} and {i + 1} overlap in the image; no bay between them")
+            continue
+        candidates.append((i, np.flatnonzero(both & (c > hi[i]) & (c < lo[i + 1]))))
+    times["select"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    kept = []
+    for i, cand in candidates:
+        if len(cand) < cfg.min_bay_points:
+            notes.append(f"bay between arches {i} and {i + 1}: {len(cand)} points, too few")
+            continue
+        raw = proj.index[cand]
+        P = pts[raw]
+        # voxel centroids first: the same clusters for d_th >> voxel, at a fraction of the pairs
+        keys = np.floor(P / cfg.voxel).astype(np.int64)
+        _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        inv = inv.reshape(-1)
+        cent = np.zeros((len(counts), 3))
+        np.add.at(cent, inv, P)
+        cent /= counts[:, None]
+        labels = euclidean_clusters(cent, cfg.d_th)
+        sizes = np.bincount(labels, weights=counts)
+        keep_vox = sizes[labels] >= cfg.min_cluster_share * sizes.max()
+        m = keep_vox[inv]
+        if m.sum() < cfg.min_bay_points or keep_vox.sum() < 3:
+            notes.append(f"bay between arches {i} and {i + 1}: largest cluster {int(sizes.max())} points, too few")
+            continue
+        kept.append((i, raw[m], len(cand), cent[keep_vox]))
+    times["cluster"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    bay_lidar = [(i, raw, ncand, p, _estimate_normals(p, cfg.normal_k, np.zeros(3)))
+                 for i, raw, ncand, p in kept]
+    times["normals"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    planes = _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
+    times["planes"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    R, tr = T[:3, :3], T[:3, 3]
+    bays = []
+    for i, raw, ncand, p, n in bay_lidar:
+        if planes[i] is None or planes[i + 1] is None:
+            notes.append(f"bay between arches {i} and {i + 1}: an arch plane could not be estimated")
+            continue
+        score = min(arches[i].score, arches[i + 1].score) * len(raw) / max(ncand, 1)
+        bays.append(BayObservation(i, i + 1, p @ R.T + tr, n @ R.T, raw, ncand, float(np.clip(score, 0, 1))))
+    planes = [None if p is None else _transform_plane(p, T) for p in planes]
+    times["transform"] = time.perf_counter() - t
+    reason = None if bays else f"{source}: no bay found (" + ("; ".join(notes) or "no points between arches") + ")"
+    return CaptureResult(frame, arches, planes, bays, proj, times, reason, notes)
