@@ -9,6 +9,23 @@ from perception.fusion.pipeline import BayObservation, CaptureResult, FusionConf
 from perception.fusion.projection import Projection, project_cloud
 from perception.fusion.voxel import voxel_merge
 
-__all__ = ["ArchPlane", "BayObservation", "CaptureResult", "FusionConfig", "Projection", "arch_scatter",
-           "common_normal", "euclidean_clusters", "fit_arch_plane", "flange_plane", "load_detections", "merge_captures", "overlap_precision", "perceive_capture",
-           "perceive_folder", "project_cloud", "read_captures", "voxel_merge"]
+__all__ = [
+    "ArchPlane",
+    "BayObservation",
+    "CaptureResult",
+    "FusionConfig",
+    "Projection",
+    "arch_scatter",
+    "common_normal",
+    "euclidean_clusters",
+    "fit_arch_plane",
+    "flange_plane",
+    "load_detections",
+    "merge_captures",
+    "overlap_precision",
+    "perceive_capture",
+    "perceive_folder",
+    "project_cloud",
+    "read_captures",
+    "voxel_merge",
+]

@@ -69,7 +69,10 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         w = np.array([len(b.raw_index) for b in bs], dtype=float)
         score = float(np.average([b.score for b in bs], weights=w))
         pl, pr = planes[k], planes[k + 1]
-        xs = [-p[3] / p[0] if abs(p[0]) > 1e-9 else -p[3] for p in (pl, pr)]
+        # x of each plane where it passes the bay (at the bay's mean y, z): a plane tilted by
+        # a fraction of a degree would put its x at the base_link axis centimetres away
+        yz = P.mean(axis=0)[1:]
+        xs = [-(p[3] + p[1:3] @ yz) / p[0] if abs(p[0]) > 1e-9 else -p[3] for p in (pl, pr)]
         if not xs[0] < xs[1] or len(P) < 3:
             continue
         areas.append(SprayArea(k, P, N, (xs[0], xs[1]), np.array([pl, pr]), score, frame))

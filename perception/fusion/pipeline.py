@@ -208,7 +208,8 @@ def _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
         elif len(e_lo) >= 2 and len(e_hi) >= 2:
             # seen obliquely, the edge nearer the image centre is the outer flange at the rock,
             # the other the inner flange, ``height`` in front of it
-            far_lo = float(np.median(np.abs(lo[j][inside[j]] - c_pp))) > float(np.median(np.abs(hi[j][inside[j]] - c_pp)))
+            far_lo = float(np.median(np.abs(lo[j][inside[j]] - c_pp))) > \
+                float(np.median(np.abs(hi[j][inside[j]] - c_pp)))
             if far_lo:
                 e_lo = _lift(e_lo, tree, rock_p, rock_n, height, calib)
             else:
