@@ -30,3 +30,9 @@ TOL.update({  # sim (issue 3)
     "sim_mesh_chord_m": 1e-3,  # flat triangles inside curved arcs: grid^2 / (8 r) at 0.1 m, r > 1.25 m
     "sim_profile_m": 1e-9,
 })
+TOL.update({  # relocalization (issue 10)
+    "reloc_refined_m": 0.05,
+    "reloc_refined_deg": 0.5,
+    "reloc_within_m": 0.5,
+    "reloc_scan_context_yaw_deg": 6.0,  # one sector of 60
+})

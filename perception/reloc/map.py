@@ -1,0 +1,100 @@
+"""The map a scan is relocalised in: points, normals for ICP, free-space candidates, a fingerprint.
+
+``RelocMap(points, intensity)`` keeps the map in its own frame (z up). ``candidates`` are sensor
+positions inside the drift, on a ``spacing`` m grid: columns with a floor and a roof and nothing
+in between, the sensor ``sensor_height`` m above the floor (where the database of Scan Context
+descriptors and the map-cut training scans are placed). ``sha256`` fingerprints the points
+(float32 bytes), so that a trained model is only used with the map it was trained on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from kinematics.errors import BadInput
+
+__all__ = ["RelocMap", "map_sha256"]
+
+
+def map_sha256(points: np.ndarray) -> str:
+    """Hex sha256 of the points as C-ordered float32 (N, 3)."""
+    return hashlib.sha256(np.ascontiguousarray(points, np.float32).tobytes()).hexdigest()
+
+
+class RelocMap:
+    """A point-cloud map [m] with what relocalization needs, built lazily and once."""
+
+    def __init__(self, points: np.ndarray, intensity: np.ndarray | None = None, path: Path | None = None,
+                 spacing: float = 1.0, sensor_height: float = 2.0, normal_voxel: float = 0.2) -> None:
+        P = np.asarray(points, np.float32)
+        if P.ndim != 2 or P.shape[1] != 3 or len(P) < 100:
+            raise BadInput(path or "map", f"expected at least 100 points of shape (N, 3), got {P.shape}")
+        self.points = P
+        self.intensity = None if intensity is None else np.asarray(intensity, np.float32)
+        self.path = None if path is None else Path(path)
+        self.spacing = spacing
+        self.sensor_height = sensor_height
+        self.normal_voxel = normal_voxel
+        self.sha256 = map_sha256(P)
+
+    @classmethod
+    def load(cls, path: str | Path, **kw) -> RelocMap:
+        """Read a map file (PCD, PLY, XYZ; ``perception.io.load_cloud``), dropping far outliers in z."""
+        from perception.io import load_cloud
+
+        cloud = load_cloud(path, frame="map")
+        P = np.asarray(cloud.points)
+        inten = cloud.fields.get("intensity") if hasattr(cloud, "fields") else None
+        return cls(P, None if inten is None else np.asarray(inten), path=Path(path), **kw)
+
+    @cached_property
+    def tree(self) -> cKDTree:
+        """KD-tree over all points."""
+        return cKDTree(self.points)
+
+    @cached_property
+    def target(self):
+        """``perception.registration.PlaneTarget`` of the map voxelised to ``normal_voxel`` with normals."""
+        from perception.registration import PlaneTarget, estimate_normals
+
+        key = np.floor(self.points / self.normal_voxel).astype(np.int64)
+        _, first = np.unique(key, axis=0, return_index=True)
+        P = self.points[np.sort(first)].astype(np.float64)
+        return PlaneTarget.build(P, estimate_normals(P, k=12))
+
+    @cached_property
+    def candidates(self) -> np.ndarray:
+        """(M, 4) free-space sensor positions [x, y, z, 0] on the ``spacing`` grid."""
+        P = self.points
+        lo, hi = P[:, :2].min(0), P[:, :2].max(0)
+        gx, gy = np.meshgrid(np.arange(lo[0], hi[0], self.spacing), np.arange(lo[1], hi[1], self.spacing),
+                             indexing="ij")
+        cells = np.stack([gx.ravel(), gy.ravel()], 1) + self.spacing / 2
+        tree2 = cKDTree(P[:, :2])
+        out = []
+        for c, idx in zip(cells, tree2.query_ball_point(cells, 0.5 * self.spacing), strict=True):
+            if len(idx) < 4:
+                continue
+            z = np.sort(P[idx, 2])
+            floor, roof = z[: max(1, len(z) // 20)].mean(), z[-max(1, len(z) // 20):].mean()
+            if roof - floor < self.sensor_height + 0.8:
+                continue
+            mid = (z > floor + 0.3) & (z < floor + self.sensor_height + 0.5)
+            if mid.sum() <= 1:
+                out.append([c[0], c[1], floor + self.sensor_height, 0.0])
+        if not out:
+            raise BadInput(self.path or "map", "no free space found for a sensor (need a floor and a roof "
+                                               f"over {self.sensor_height + 0.8:.1f} m apart)")
+        return np.asarray(out)
+
+    @cached_property
+    def index(self):
+        """``perception.reloc.scan_context.ScanContextIndex`` over the candidates."""
+        from perception.reloc.scan_context import ScanContextIndex
+
+        return ScanContextIndex.build(self)

@@ -1,0 +1,27 @@
+"""One scan to a pose in the map: the regressor's prior refined by ICP, or retrieval + ICP without a model."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.reloc.pose import RelocPose
+from perception.reloc.refine import RefineConfig, refine_pose
+
+__all__ = ["relocalize"]
+
+
+def relocalize(points: np.ndarray, reloc_map, regressor=None, intensity: np.ndarray | None = None,
+               config: RefineConfig | None = None, retrieval_k: int = 4) -> RelocPose:
+    """Pose of the LiDAR that took ``points`` (N, 3, sensor frame) in ``reloc_map``.
+
+    With a ``PoseRegressor`` its pose is the prior (method "regressor+icp"); without one the
+    ``retrieval_k`` best Scan Context candidates are, each with the axial offsets of ``config``
+    (method "retrieval+icp"). Either way the answer says whether it is localised.
+    """
+    config = config or RefineConfig()
+    if regressor is not None:
+        prior = regressor.predict(points, intensity)
+        return refine_pose(points, reloc_map, [prior], "regressor+icp", config)
+    priors = [p for p, _ in reloc_map.index.query(points, k=retrieval_k)]
+    cfg = RefineConfig(**{**config.__dict__, "icp_hypotheses": max(config.icp_hypotheses, retrieval_k)})
+    return refine_pose(points, reloc_map, priors, "retrieval+icp", cfg)
