@@ -35,4 +35,5 @@ TOL.update({  # relocalization (issue 10)
     "reloc_refined_deg": 0.5,
     "reloc_within_m": 0.5,
     "reloc_scan_context_yaw_deg": 6.0,  # one sector of 60
+    "reloc_onnx_vs_torch_m": 1e-3,  # poses up to 160 m in float32
 })
