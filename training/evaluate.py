@@ -10,11 +10,12 @@ import numpy as np
 __all__ = ["evaluate_folder", "median_latency_ms"]
 
 
-def evaluate_folder(model: str | Path, folder: str | Path, iou_threshold: float = 0.5) -> dict:
+def evaluate_folder(model: str | Path, folder: str | Path, iou_threshold: float = 0.5,
+                    nms_iou: float = 0.45) -> dict:
     """``{"map50", "precision", "recall", "images", "boxes"}`` of ``model`` on ``folder``.
 
     Detections are kept down to score 0.01 for the AP (the curve needs them); precision and
-    recall are those at the detector's default threshold.
+    recall are those at the detector's default threshold; ``nms_iou`` is the NMS overlap.
     """
     import cv2
 
@@ -23,7 +24,7 @@ def evaluate_folder(model: str | Path, folder: str | Path, iou_threshold: float 
     from training.datasets import load_folder
 
     items = load_folder(folder)
-    det = ArchDetector(model, score_threshold=0.01)
+    det = ArchDetector(model, score_threshold=0.01, iou_threshold=nms_iou)
     thr = ArchDetector.__init__.__defaults__[1]
     dets, truth, dets_thr = {}, {}, {}
     for it in items:
