@@ -93,18 +93,22 @@ def fit_arch_plane(edge_lo: np.ndarray, edge_hi: np.ndarray, normal: np.ndarray,
     return ArchPlane(n, -s, centre, len(edge_lo) + len(edge_hi), bool(from_arch))
 
 
-def flange_plane(flange_points: np.ndarray, normal: np.ndarray, tail: float = 0.02) -> ArchPlane | None:
+def flange_plane(flange_points: np.ndarray, normal: np.ndarray, tail: float = 0.02,
+                 max_width: float = 0.5) -> ArchPlane | None:
     """The arch's centre plane from LiDAR hits on its inner flange (the face toward the sensor).
 
     The rings cross the flange obliquely, so the hits span its whole width along the normal;
     the plane lies midway between the ``tail`` and 1 - ``tail`` quantiles of n . p (range noise
-    widens both ends alike). None with fewer than 10 hits.
+    widens both ends alike). None with fewer than 10 hits, or hits spread wider than
+    ``max_width`` [m] along the normal (not one flange).
     """
     P = np.asarray(flange_points, dtype=float).reshape(-1, 3)
     if len(P) < 10:
         return None
     n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
     lo, hi = np.quantile(P @ n, [tail, 1 - tail])
+    if hi - lo > max_width:
+        return None
     s = 0.5 * (lo + hi)
     mean = P.mean(axis=0)
     return ArchPlane(n, -float(s), mean + n * (s - mean @ n), len(P), True)

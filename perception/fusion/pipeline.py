@@ -43,6 +43,9 @@ class FusionConfig:
     flange_margin_px: an arch's LiDAR hits are searched this far beyond its image edges [px].
     min_flange_hits: fewer hits on an arch's flange than this (a ring grazing it): its plane
         comes from its image edges at the rock's depth instead.
+    max_flange_height: flange hits lie within this distance [m] of the bay's rock points.
+    flange_band: flange hits stand within this much [m] of the arch's outermost hits (the
+        95th percentile of height above the rock; the web and outer flange lie lower).
     refine_lines: False: the detector's boxes are the arches' edges (the seed's "without LSD").
     lines: the line refinement's parameters.
     """
@@ -57,6 +60,8 @@ class FusionConfig:
     depth_radius_px: float = 25.0
     flange_margin_px: float = 6.0
     min_flange_hits: int = 40
+    max_flange_height: float = 0.4
+    flange_band: float = 0.05
     refine_lines: bool = True
     lines: LineConfig = field(default_factory=LineConfig)
 
@@ -182,14 +187,19 @@ def _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
         # (parallax, edge noise), and clipping them would pull the centre toward the near side
         m = cfg.flange_margin_px
         band = np.flatnonzero(inside[j] & (c >= lo[j] - m) & (c <= hi[j] + m))
-        if len(band) >= 10:  # the hits standing farthest out of the rock: the inner flange
+        if len(band) >= 10:  # the hits standing farthest out of the rock: the inner flange face
             P = pts[proj.index[band]]
-            _, k = tree.query(P)
+            dist, k = tree.query(P)
             h = np.einsum("ij,ij->i", P - rock_p[k], rock_n[k])
-            top = np.quantile(h, 0.95)
-            flanges[j] = P[(h > 0.5 * top) & (h > 0.03)]
-            if len(flanges[j]) >= cfg.min_flange_hits:
-                heights.append(float(np.median(h[(h > 0.5 * top) & (h > 0.03)])))
+            # beside the bay's rock (not the rock behind the arch that only the LiDAR sees)
+            near = dist < cfg.max_flange_height
+            if near.sum() < 10:
+                continue
+            top = np.quantile(h[near], 0.95)
+            sel = near & (h > top - cfg.flange_band) & (h > 0.03)
+            flanges[j] = P[sel]
+            if sel.sum() >= cfg.min_flange_hits:
+                heights.append(float(np.median(h[sel])))
     height = float(np.median(heights)) if heights else 0.0
     found, scat = {}, []
     c_pp = calib.camera.K[1, 2] if arches[0].horizontal else calib.camera.K[0, 2]
@@ -203,9 +213,12 @@ def _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
         e_lo = _edge_points(arches[j], 0, cfg, calib, da, dz)
         e_hi = _edge_points(arches[j], 1, cfg, calib, da, dz)
         scat.append(arch_scatter(e_lo, e_hi))
-        if len(flanges.get(j, ())) >= cfg.min_flange_hits:
-            found[j] = ("flange", flanges[j])
-        elif len(e_lo) >= 2 and len(e_hi) >= 2:
+        x1, y1, x2, y2 = arches[j].box
+        c0, c1 = (y1, y2) if arches[j].horizontal else (x1, x2)
+        c_size = calib.camera.height if arches[j].horizontal else calib.camera.width
+        if c0 <= 1 or c1 >= c_size - 1:  # cut by the image border: one "edge" is the border
+            e_lo = e_hi = np.zeros((0, 3))
+        if len(e_lo) >= 2 and len(e_hi) >= 2:
             # seen obliquely, the edge nearer the image centre is the outer flange at the rock,
             # the other the inner flange, ``height`` in front of it
             far_lo = float(np.median(np.abs(lo[j][inside[j]] - c_pp))) > \
@@ -214,12 +227,13 @@ def _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
                 e_lo = _lift(e_lo, tree, rock_p, rock_n, height, calib)
             else:
                 e_hi = _lift(e_hi, tree, rock_p, rock_n, height, calib)
-            found[j] = ("edges", (e_lo, e_hi))
+        found[j] = (flanges.get(j, np.zeros((0, 3))), e_lo, e_hi)
     if not found:
         return planes
     n_common = common_normal(scat, rock_n)
-    for j, (kind, v) in found.items():
-        planes[j] = flange_plane(v, n_common) if kind == "flange" else fit_arch_plane(v[0], v[1], n_common)
+    for j, (flange, e_lo, e_hi) in found.items():
+        plane = flange_plane(flange, n_common) if len(flange) >= cfg.min_flange_hits else None
+        planes[j] = plane or fit_arch_plane(e_lo, e_hi, n_common)
     return planes
 
 
