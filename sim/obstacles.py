@@ -14,14 +14,14 @@ import numpy as np
 
 from kinematics.errors import BadInput
 
-__all__ = ["KINDS", "Obstacle", "obstacle_mesh", "parse_obstacles"]
+__all__ = ["KINDS", "Obstacle", "obstacle_mesh", "parse_obstacles", "random_obstacles"]
 
 # kind -> (footprint: ("box", length_x, width_y) | ("cyl", radius), height [m],
 #          temperature [deg C], detector class)
 KINDS: dict[str, tuple[tuple, float, float, str]] = {
     "person": (("cyl", 0.24), 1.75, 33.0, "person"),      # skin/clothing 30-35 C
     "board": (("box", 0.05, 1.20), 0.80, 24.0, "obstacle"),
-    "bottle": (("cyl", 0.11), 0.45, 17.0, "obstacle"),    # cold water in a warm heading
+    "bottle": (("cyl", 0.13), 0.50, 17.0, "obstacle"),    # cold water in a warm heading
     "machine": (("box", 2.20, 1.50), 1.60, 55.0, "machine"),  # hot engine casing
 }
 
@@ -128,4 +128,30 @@ def parse_obstacles(value, key: str = "obstacles", path: str = "<scene>") -> tup
         if kind not in KINDS:
             raise BadInput(path, f"{key}[{i}].kind: {kind!r} is not allowed; expected one of {', '.join(KINDS)}")
         out.append(Obstacle(kind, tuple(pos), float(yaw)))
+    return tuple(out)
+
+
+def random_obstacles(rng: np.random.Generator, n: int, x_range: tuple[float, float] = (5.0, 14.5),
+                     half_width: float = 4.5, viewpoint: tuple[float, float] = (3.0, 0.0),
+                     kinds: tuple[str, ...] = tuple(KINDS)) -> tuple[Obstacle, ...]:
+    """``n`` seeded obstacles on the floor, for training and test scenes (``world`` = ``base_link``).
+
+    Each stands clear of the walls by 1 m (beyond its own half size), 2.5 m from the others,
+    and at least 8 deg of bearing apart seen from ``viewpoint`` (the sensor head), so that
+    none hides another completely.
+    """
+    out: list[Obstacle] = []
+    for _ in range(200 * max(n, 1)):
+        if len(out) == n:
+            break
+        kind = str(rng.choice(kinds))
+        shape = KINDS[kind][0]
+        reach = float(np.hypot(shape[1], shape[2]) / 2) if shape[0] == "box" else shape[1]
+        y_max = half_width - 1.0 - reach
+        ob = Obstacle(kind, (float(rng.uniform(*x_range)), float(rng.uniform(-y_max, y_max)), 0.0),
+                      float(rng.uniform(-np.pi, np.pi)))
+        b = math.atan2(ob.position[1] - viewpoint[1], ob.position[0] - viewpoint[0])
+        if all(math.dist(ob.position[:2], o.position[:2]) >= 2.5 and abs(b - math.atan2(
+                o.position[1] - viewpoint[1], o.position[0] - viewpoint[0])) >= math.radians(8) for o in out):
+            out.append(ob)
     return tuple(out)

@@ -177,7 +177,7 @@ def write_safety_capture(world: SafetyWorld, out_dir: str | Path, frames: int = 
     meta = {"frame": "base_link", "mounts": {k: v.round(6).tolist() for k, v in world.mounts.items()},
             "infrared": {"K": world.infrared.K.round(6).tolist(), "width": world.infrared.width,
                          "height": world.infrared.height},
-            "carrier": {"width": 2.6}, "frames": items}
+            "carrier": {"width": 2.6}, "roadway": {"width": world.scene.tunnel.width}, "frames": items}
     (root / "safety.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
     truth = {**world.truth(), "boxes": boxes}
     (root / "truth.json").write_text(json.dumps(truth, indent=1), encoding="utf-8")

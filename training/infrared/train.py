@@ -1,0 +1,182 @@
+"""Train, export and document the infrared detector: ``python -m training.infrared.train``.
+
+Renders (once) the simulated sets ``training/data/ir_train.npz`` and ``ir_test.npz`` (unseen
+seeds), trains ``IRYolo`` with ``IRLoss`` (AdamW, one-cycle) on random 256 x 192 crops (the
+net is fully convolutional; crops make a CPU epoch 2.3x cheaper) and full frames for the last
+epochs, exports ONNX with the ``detector_config`` metadata, measures mAP@0.5 on the test set
+and the median latency on 2 threads, and writes the model card and metrics beside the model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from training import require_torch
+
+__all__ = ["evaluate", "main", "train"]
+
+CROP = (256, 192)
+
+
+def _targets(boxes, classes, idx, offsets, size, torch):
+    rows = []
+    W, H = size
+    for bi, (i, (ox, oy)) in enumerate(zip(idx, offsets, strict=True)):
+        b = boxes[i].astype(np.float64) - [ox, oy, ox, oy]
+        c = b.copy()
+        c[:, [0, 2]] = c[:, [0, 2]].clip(0, W)
+        c[:, [1, 3]] = c[:, [1, 3]].clip(0, H)
+        area = np.prod(np.maximum(b[:, 2:] - b[:, :2], 1e-6), 1)
+        keep = (np.prod(np.maximum(c[:, 2:] - c[:, :2], 0), 1) / area > 0.4) & (c[:, 2] - c[:, 0] >= 2) & \
+            (c[:, 3] - c[:, 1] >= 2)
+        for bb, cl in zip(c[keep], classes[i][keep], strict=True):
+            rows.append([bi, cl, (bb[0] + bb[2]) / 2, (bb[1] + bb[3]) / 2, bb[2] - bb[0], bb[3] - bb[1]])
+    return torch.tensor(np.array(rows, np.float32).reshape(-1, 6))
+
+
+def _batch(images, boxes, classes, idx, rng, crop, torch):
+    imgs = images[idx].astype(np.float32)
+    n, H, W = imgs.shape
+    bx = [boxes[i].copy() for i in idx]
+    flip = rng.random(n) < 0.5
+    for j in np.flatnonzero(flip):
+        imgs[j] = imgs[j][:, ::-1]
+        bx[j] = bx[j][:, [2, 1, 0, 3]] * [-1, 1, -1, 1] + [W, 0, W, 0]
+    imgs = imgs * rng.uniform(0.85, 1.15, (n, 1, 1)) + rng.uniform(-10, 10, (n, 1, 1))
+    if crop:
+        cw, ch = CROP
+        ox = rng.integers(0, (W - cw) // 8 + 1, n) * 8
+        oy = rng.integers(0, (H - ch) // 8 + 1, n) * 8
+        imgs = np.stack([imgs[j, oy[j]:oy[j] + ch, ox[j]:ox[j] + cw] for j in range(n)])
+        offsets, size = list(zip(ox, oy, strict=True)), CROP
+    else:
+        offsets, size = [(0, 0)] * n, (W, H)
+    x = torch.from_numpy(np.clip(imgs, 0, 255)[:, None] / 255.0).float()
+    boxes_local = {k: bx[j] for j, k in enumerate(range(n))}
+    t = _targets([boxes_local[j] for j in range(n)], [classes[i] for i in idx], range(n), offsets, size, torch)
+    return x, t
+
+
+def train(model, images, boxes, classes, epochs: int, full_epochs: int, lr: float = 3e-3, batch: int = 16,
+          seed: int = 0, log=print) -> list[float]:
+    """AdamW + one-cycle; crops for ``epochs - full_epochs`` epochs, then full frames."""
+    torch = require_torch()
+    from training.infrared.loss import IRLoss
+
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    loss_fn = IRLoss(model.cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=5e-4)
+    steps = max(1, epochs * -(-len(images) // batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.15)
+    hist = []
+    for ep in range(epochs):
+        t0 = time.time()
+        model.train()
+        order = rng.permutation(len(images))
+        losses = []
+        crop = ep < epochs - full_epochs
+        for s in range(0, len(order), batch):
+            x, t = _batch(images, boxes, classes, order[s:s + batch], rng, crop, torch)
+            opt.zero_grad()
+            loss, parts = loss_fn(model(x), t)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            opt.step()
+            sched.step()
+            losses.append(float(loss))
+        hist.append(float(np.mean(losses)))
+        log(f"epoch {ep + 1}/{epochs} ({'crops' if crop else 'full'}) loss {hist[-1]:.4f} last parts "
+            f"{tuple(round(p, 3) for p in parts)} ({time.time() - t0:.0f} s)")
+    return hist
+
+
+def evaluate(model_path: Path, images, boxes, classes, threads: int = 2) -> dict:
+    """mAP@0.5 (VOC all-point) per class on a set, and the median latency of one frame [ms]."""
+    from perception.metrics import mean_average_precision
+    from perception.safety.detector import InfraredDetector
+
+    det = InfraredDetector(model_path, score_threshold=0.05, threads=threads)
+    dets, truth, times = {}, {}, []
+    for i, img in enumerate(images):
+        t = time.perf_counter()
+        out = det.detect(img)
+        times.append(time.perf_counter() - t)
+        dets[str(i)] = [(d.box, d.score, d.class_id) for d in out]
+        truth[str(i)] = [(b, int(c)) for b, c in zip(boxes[i], classes[i], strict=True)]
+    m, per = mean_average_precision(dets, truth, 0.5)
+    return {"map50": round(m, 4), "ap50": {det.classes[c]: round(r.ap, 4) for c, r in per.items()},
+            "positives": {det.classes[c]: r.positives for c, r in per.items()}, "images": len(images),
+            "latency_ms_median": round(float(np.median(times[5:] if len(times) > 10 else times) * 1e3), 2)}
+
+
+def main(argv=None) -> int:
+    """Command line entry (``--help``)."""
+    torch = require_torch()
+    from training.export import _set_meta
+    from training.infrared.card import card_text
+    from training.infrared.config import IRConfig
+    from training.infrared.data import load_ir_set, render_ir_set
+    from training.infrared.model import ExportWrapper, IRYolo
+
+    ap = argparse.ArgumentParser(prog="python -m training.infrared.train", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=Path("training/data"))
+    ap.add_argument("--out", type=Path, default=Path("perception/models"))
+    ap.add_argument("--epochs", type=int, default=14)
+    ap.add_argument("--full-epochs", type=int, default=3)
+    ap.add_argument("--train-scenes", type=int, default=100)
+    ap.add_argument("--test-scenes", type=int, default=30)
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads (1: on a loaded 2-core machine 2 threads spin and run 10x slower)")
+    ap.add_argument("--eval-threads", type=int, default=2, help="onnxruntime threads of the evaluation")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    run = args.data / "runs" / "ir_yolo_se"
+    run.mkdir(parents=True, exist_ok=True)
+
+    def log(msg):
+        print(msg, flush=True)
+        with open(run / "log.txt", "a") as f:
+            f.write(msg + "\n")
+
+    t_start = time.time()
+    train_path, test_path = args.data / "ir_train.npz", args.data / "ir_test.npz"
+    if not train_path.is_file():
+        render_ir_set(train_path, args.train_scenes, 6, seed=1)
+    if not test_path.is_file():
+        render_ir_set(test_path, args.test_scenes, 5, seed=77)
+    images, boxes, classes = load_ir_set(train_path)
+    log(f"{len(images)} training images, {sum(len(b) for b in boxes)} boxes")
+    cfg = IRConfig()
+    model = IRYolo(cfg)
+    log(f"{sum(p.numel() for p in model.parameters())} parameters")
+    train(model, images, boxes, classes, args.epochs, args.full_epochs, seed=args.seed, log=log)
+    torch.save({"config": cfg.to_json(), "weights": model.state_dict()}, run / "ir_yolo_se.pt")
+    args.out.mkdir(parents=True, exist_ok=True)
+    onnx_path = args.out / "ir_yolo_se.onnx"
+    w, h = cfg.input_size
+    torch.onnx.export(ExportWrapper(model.eval()).eval(), torch.zeros(1, 1, h, w), str(onnx_path),
+                      input_names=["image"], output_names=["detections"], opset_version=17, dynamo=False)
+    _set_meta(onnx_path, cfg)
+    ti, tb, tc = load_ir_set(test_path)
+    metrics = {"test": evaluate(onnx_path, ti, tb, tc, args.eval_threads),
+               "train_subset": evaluate(onnx_path, images[:100], boxes[:100], classes[:100], args.eval_threads),
+               "config": json.loads(cfg.to_json()), "epochs": args.epochs, "full_epochs": args.full_epochs,
+               "train_images": len(images), "parameters": sum(p.numel() for p in model.parameters()),
+               "train_time_s": round(time.time() - t_start),
+               "sha256": hashlib.sha256(onnx_path.read_bytes()).hexdigest()}
+    (args.out / "ir_yolo_se.json").write_text(json.dumps(metrics, indent=1), encoding="utf-8")
+    (args.out / "ir_yolo_se.md").write_text(card_text(metrics), encoding="utf-8")
+    log(json.dumps(metrics["test"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
