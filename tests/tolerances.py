@@ -37,3 +37,15 @@ TOL.update({  # relocalization (issue 10)
     "reloc_scan_context_yaw_deg": 6.0,  # one sector of 60
     "reloc_onnx_vs_torch_m": 1e-3,  # poses up to 160 m in float32
 })
+TOL.update({  # safety (issue 9)
+    "ir_noise_std_rel": 0.05,        # measured noise std of a rendered frame vs the asked one
+    "ir_noise_estimate_rel": 0.15,   # estimate_noise_std vs the true std
+    "denoise_vs_nlm_psnr_db": 0.0,   # the hybrid at least matches plain NLM (seed 001)
+    "denoise_vs_nlm_ssim": 0.0,
+    "radar_distance_mean_m": 0.09,   # issue 9 targets (seed 001: 0.0923 m mean, 0.3301 m max)
+    "radar_distance_max_m": 0.33,
+    "radar_detected_min": 0.8,       # share of unoccluded test obstacles with a radar cluster
+    "interlock_limit_rel": 1e-6,     # finite differences of the stop within the limits
+    "detector_map50_min": 0.90,
+    "detector_latency_ms": 10.0,
+})
