@@ -29,7 +29,8 @@ class LineConfig:
 
     tile_px: tile length along the arch [px]; margin_px: pixels added around the box on each
     side across the arch (the detector's box may cut an edge); max_tilt: largest angle of a
-    line to the arch direction [rad]; rho_tol, theta_tol: merge tolerances [px], [rad];
+    line to the arch direction [rad]; rho_tol, theta_tol: merge tolerances [px], [rad] (LSD
+    outlines the kernels' 2 px ridge on both flanks, 3 px apart: merged, they give its middle);
     nms_px: lines closer than this across the arch are one edge; min_width_px: the two edges
     must be at least this far apart; min_cover: a tile's two lines must together span this
     share of its length, else the tile falls back on its neighbours. pick: ``"longest"``
@@ -42,9 +43,9 @@ class LineConfig:
     tile_px: float = 160.0
     margin_px: int = 4
     max_tilt: float = float(np.radians(30))
-    rho_tol: float = 2.5
+    rho_tol: float = 3.5
     theta_tol: float = float(np.radians(4))
-    nms_px: float = 4.0
+    nms_px: float = 5.0
     min_width_px: float = 3.0
     min_cover: float = 0.3
     pick: str = "outer"
