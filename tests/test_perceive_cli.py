@@ -1,0 +1,113 @@
+"""`sprayplan perceive` on a simulated capture folder (default scene).
+
+Boxes come from the simulator's truth written as a detections.json (TRUTH BOXES: a test-only
+stand-in for the shipped detector, which is not in perception/models/ yet); the command's own
+detector path is the same ``perceive_folder`` call with ``detector=ArchDetector(...)``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from perception.area import areas_from_json
+from sprayplan.cli import main
+from tests.conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def capture(tmp_path_factory):
+    import sim
+
+    folder = tmp_path_factory.mktemp("perceive") / "capture"
+    sim.simulate(sim.load_scene(None), folder)
+    truth = json.loads((folder / "truth.json").read_text())
+    dets = {"images": [{"file": f, "detections": [{"box": b, "score": 1.0, "class": 0} for b in boxes]}
+                       for f, boxes in truth["boxes"].items()]}
+    (folder.parent / "truth_detections.json").write_text(json.dumps(dets))
+    return folder
+
+
+def _copy(capture, tmp_path):
+    dst = tmp_path / "capture"
+    shutil.copytree(capture, dst)
+    return dst
+
+
+def test_perceive_writes_areas_and_debug_images(capture, tmp_path, capsys):
+    out, dbg = tmp_path / "spray_areas.json", tmp_path / "debug"
+    rc = main(["perceive", str(capture), "--out", str(out), "--debug", str(dbg),
+               "--detections", str(capture.parent / "truth_detections.json")])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    areas = areas_from_json(doc, str(out))
+    assert doc["frame"] == "base_link" and "reason" not in doc
+    assert [a.id for a in areas] == [0, 1] and all(len(a.points) > 500 for a in areas)
+    # arch 9.0 m: no ring of the default sweep hits it, its plane comes from the image edges
+    # at the rock's depth (3.4 cm off, docs/fusion.md); arch 10.0 m from its flange hits
+    assert areas[0].arch_x == pytest.approx((9.0, 10.0), abs=0.05)
+    assert areas[0].arch_x[1] == pytest.approx(10.0, abs=0.02)
+    assert sorted(p.name for p in dbg.glob("*_perceive.png")) == [f"00{k}_perceive.png" for k in range(5)]
+    stats = json.loads((dbg / "perceive_stats.json").read_text())
+    assert len(stats["captures"]) == 5 and stats["areas"] == 2 and stats["stage_times_s"]["lines"] > 0
+    assert "2 spray areas" in capsys.readouterr().out
+
+
+def test_nothing_found_is_an_empty_result_with_the_reason(capture, tmp_path, capsys):
+    dets = tmp_path / "none.json"
+    dets.write_text(json.dumps({"images": [{"file": f"camera/00{k}.png", "detections": []} for k in range(5)]}))
+    out = tmp_path / "spray_areas.json"
+    assert main(["perceive", str(capture), "--out", str(out), "--detections", str(dets)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["areas"] == [] and "no arch detected" in doc["reason"]
+    assert "no spray area" in capsys.readouterr().err
+
+
+def test_bad_calibrations_are_bad_input(capture, tmp_path, capsys):
+    folder = _copy(capture, tmp_path)
+    dets = str(capture.parent / "truth_detections.json")
+    calib = yaml.safe_load((folder / "calib.yaml").read_text())
+    behind = dict(calib, T_lidar_camera=[[0, 0, 1, 500.0], [-1, 0, 0, -0.12], [0, -1, 0, 0], [0, 0, 0, 1]])
+    (folder / "calib.yaml").write_text(yaml.safe_dump(behind))
+    assert main(["perceive", str(folder), "--out", str(tmp_path / "a.json"), "--detections", dets]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "calib.yaml" in err[0] and "behind the camera" in err[0]
+    small = dict(calib, width=320, height=240)
+    (folder / "calib.yaml").write_text(yaml.safe_dump(small))
+    assert main(["perceive", str(folder), "--out", str(tmp_path / "a.json"), "--detections", dets]) == 2
+    err = capsys.readouterr().err
+    assert "camera/000.png" in err and "640x480" in err and "320x240" in err
+    assert not (tmp_path / "a.json").exists()
+
+
+def test_other_bad_input(capture, tmp_path, capsys):
+    assert main(["perceive", str(tmp_path / "nowhere"), "--out", str(tmp_path / "a.json")]) == 2
+    assert main(["perceive", str(capture), "--out", str(tmp_path / "a.json"),
+                 "--model", str(tmp_path / "none.onnx")]) == 2
+    assert "none.onnx" in capsys.readouterr().err
+    bad = tmp_path / "dets.json"
+    bad.write_text("[1, 2]")
+    assert main(["perceive", str(capture), "--out", str(tmp_path / "a.json"), "--detections", str(bad)]) == 2
+    assert main(["perceive", str(capture), "--out", str(tmp_path / "a.json"), "--d-th", "-1",
+                 "--detections", str(capture.parent / "truth_detections.json")]) == 2
+    assert "d_th" in capsys.readouterr().err
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "perceive", "--help"], cwd=REPO,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "--debug" in r.stdout and "--detections" in r.stdout
+
+
+@pytest.mark.slow
+def test_the_planner_plans_the_perceived_areas(capture, tmp_path):
+    out = tmp_path / "spray_areas.json"
+    assert main(["perceive", str(capture), "--out", str(out),
+                 "--detections", str(capture.parent / "truth_detections.json")]) == 0
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "plan", str(out), "--out", str(tmp_path / "t.json")],
+                       cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "t_report.json").read_text())
+    assert [b["area_id"] for b in report["bays"]] == [0, 1]
