@@ -50,7 +50,7 @@ def safety_mounts(head_x: float = HEAD_X) -> dict[str, np.ndarray]:
 
 
 class SafetyFrame:
-    """One synchronous frame: ``infrared`` (``InfraredImage``), ``radars`` {name: ``RadarScan``}."""
+    """One synchronous frame: ``infrared`` (``InfraredImage`` or None), ``radars`` {name: ``RadarScan``}."""
 
     def __init__(self, infrared: InfraredImage, radars: dict[str, RadarScan]) -> None:
         self.infrared, self.radars = infrared, radars
@@ -97,12 +97,14 @@ class SafetyWorld:
         """Seeded by the scene seed and ``stream``."""
         return np.random.default_rng(np.random.SeedSequence([int(self.scene.seed), 9, *stream]))
 
-    def frame(self, index: int = 0, noise_std: float | None = None) -> SafetyFrame:
-        """Frame ``index`` (its noise seeded by scene seed and index)."""
+    def frame(self, index: int = 0, noise_std: float | None = None, infrared: bool = True) -> SafetyFrame:
+        """Frame ``index`` (its noise seeded by scene seed and index); ``infrared=False``: radars only."""
         temps = np.array([ob.temperature for ob in self.obstacles]) + self.rng(index, 0).uniform(
             -2.0, 2.0, len(self.obstacles))
-        ir = self.infrared.render(self.caster, self.T_world_base @ self.mounts["infrared"], self.rng(index, 1),
-                                  temps, OBSTACLE_BASE, noise_std)
+        ir = None
+        if infrared:
+            ir = self.infrared.render(self.caster, self.T_world_base @ self.mounts["infrared"], self.rng(index, 1),
+                                      temps, OBSTACLE_BASE, noise_std)
         v_world = self.T_world_base[:3, :3] @ np.array([self.speed, 0.0, 0.0])
         half = self.scene.tunnel.width / 2
         radars = {name: self.radar.scan(self.caster, self.T_world_base @ self.mounts[name], self.rng(index, 2 + i),

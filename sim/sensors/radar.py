@@ -141,7 +141,9 @@ class RadarModel:
         if len(g):
             ghost = pw[g].copy()
             side = np.where(ghost[:, 1] >= 0, 1.0, -1.0)
-            mirror = rng.random(len(g)) < 0.6
+            # off the wall and back: obstacles seen mirrored behind the nearer wall; a wall's own
+            # returns (already at the wall) only come back at twice the range
+            mirror = (rng.random(len(g)) < 0.6) & solid[g]
             ghost[mirror, 1] = 2 * side[mirror] * half_width - ghost[mirror, 1]  # via the wall
             ghost[~mirror] = o + 2.0 * (ghost[~mirror] - o)  # double bounce: twice the range
             out.append(ghost)
