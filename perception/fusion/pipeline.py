@@ -114,6 +114,17 @@ class CaptureResult:
     notes: list[str] = field(default_factory=list)
 
 
+def _voxels(P: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(voxel index per point, centroids, counts) of cubic voxels of edge ``size`` [m]."""
+    g = np.floor(P / size).astype(np.int64)
+    g -= g.min(axis=0)
+    dims = g.max(axis=0) + 1
+    key = (g[:, 0] * dims[1] + g[:, 1]) * dims[2] + g[:, 2]
+    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    cent = np.stack([np.bincount(inv, weights=P[:, j]) for j in range(3)], axis=1) / counts[:, None]
+    return inv, cent, counts
+
+
 def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray) -> np.ndarray:
     """PCA normals of the k nearest points, flipped toward ``towards`` (the sensor)."""
     from scipy.spatial import cKDTree
@@ -122,7 +133,10 @@ def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray) -> np.nda
     _, idx = cKDTree(points).query(points, k=k)
     nb = points[idx.reshape(len(points), k)]
     d = nb - nb.mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", d, d)
+    cov = np.empty((len(points), 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            cov[:, i, j] = cov[:, j, i] = (d[:, :, i] * d[:, :, j]).sum(axis=1)
     n = np.linalg.eigh(cov)[1][:, :, 0]
     flip = np.einsum("ij,ij->i", towards - points, n) < 0
     n[flip] *= -1
@@ -134,7 +148,7 @@ def _edge_points(edges: ArchEdges, which: int, cfg: FusionConfig, calib: Calibra
     """3-D points (K, 3) in ``lidar`` along one edge (0: lo, 1: hi).
 
     Depth (camera z) at an edge sample: the rock hits beside the arch, binned by their
-    position a along the arch (median per ``edge_step_px`` bin) and interpolated linearly in
+    position a along the arch (mean per ``edge_step_px`` bin) and interpolated linearly in
     a; the rings cross an arch at a few places only. Samples farther than
     ``depth_radius_px`` beyond the outermost hit are left out.
     """
@@ -149,7 +163,7 @@ def _edge_points(edges: ArchEdges, which: int, cfg: FusionConfig, calib: Calibra
         return np.zeros((0, 3))
     bins = np.floor(depth_a / cfg.edge_step_px).astype(int)
     ub, inv = np.unique(bins, return_inverse=True)
-    zb = np.array([np.median(depth_z[inv == k]) for k in range(len(ub))])
+    zb = np.bincount(inv, weights=depth_z) / np.bincount(inv)
     ab = (ub + 0.5) * cfg.edge_step_px
     z = np.interp(a[ok], ab, zb)
     P_cam = cam.backproject(uv[ok], depth=z)
@@ -345,21 +359,19 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
             continue
         raw = proj.index[cand]
         P = pts[raw]
-        # voxel centroids first: the same clusters for d_th >> voxel, at a fraction of the pairs
-        keys = np.floor(P / cfg.voxel).astype(np.int64)
-        _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-        inv = inv.reshape(-1)
-        cent = np.zeros((len(counts), 3))
-        np.add.at(cent, inv, P)
-        cent /= counts[:, None]
-        labels = euclidean_clusters(cent, cfg.d_th)
-        sizes = np.bincount(labels, weights=counts)
-        keep_vox = sizes[labels] >= cfg.min_cluster_share * sizes.max()
-        m = keep_vox[inv]
-        if m.sum() < cfg.min_bay_points or keep_vox.sum() < 3:
+        # clustered as centroids of d_th / 3 voxels: the seed's clusters up to a third of d_th
+        # at the ends of a gap, with a tenth of the neighbour pairs of the raw points
+        inv_c, cent_c, counts_c = _voxels(P, cfg.d_th / 3)
+        labels = euclidean_clusters(cent_c, cfg.d_th)
+        sizes = np.bincount(labels, weights=counts_c)
+        m = (sizes[labels] >= cfg.min_cluster_share * sizes.max())[inv_c]
+        if m.sum() < cfg.min_bay_points:
             notes.append(f"bay between arches {i} and {i + 1}: largest cluster {int(sizes.max())} points, too few")
             continue
-        kept.append((i, raw[m], len(cand), cent[keep_vox]))
+        _, cent, _ = _voxels(P[m], cfg.voxel)
+        if len(cent) < 3:
+            continue
+        kept.append((i, raw[m], len(cand), cent))
     times["cluster"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -86,21 +86,18 @@ def merge_lines(lines: list[Line], rho_tol: float = 2.0, theta_tol: float = np.r
     are within ``rho_tol`` [px] and ``theta_tol`` [rad]; a group's line has the weighted mean
     rho and theta, the summed length and the union of the extents.
     """
-    groups: list[list[Line]] = []
-    merged: list[Line] = []
+    groups: list[list[float]] = []  # per group: sum w, sum w rho, sum w theta, y0, y1
     for ln in sorted(lines, key=lambda t: -t.length):
-        for gi, m in enumerate(merged):
-            if abs(m.rho - ln.rho) <= rho_tol and abs(m.theta - ln.theta) <= theta_tol:
-                groups[gi].append(ln)
-                g = groups[gi]
-                w = np.array([t.length for t in g])
-                merged[gi] = Line(float(np.average([t.rho for t in g], weights=w)),
-                                  float(np.average([t.theta for t in g], weights=w)), float(w.sum()),
-                                  min(t.y0 for t in g), max(t.y1 for t in g))
+        for g in groups:
+            if abs(g[1] / g[0] - ln.rho) <= rho_tol and abs(g[2] / g[0] - ln.theta) <= theta_tol:
+                g[0] += ln.length
+                g[1] += ln.length * ln.rho
+                g[2] += ln.length * ln.theta
+                g[3], g[4] = min(g[3], ln.y0), max(g[4], ln.y1)
                 break
         else:
-            groups.append([ln])
-            merged.append(ln)
+            groups.append([ln.length, ln.length * ln.rho, ln.length * ln.theta, ln.y0, ln.y1])
+    merged = [Line(g[1] / g[0], g[2] / g[0], g[0], g[3], g[4]) for g in groups]
     return sorted(merged, key=lambda t: -t.length)
 
 
