@@ -1,0 +1,108 @@
+"""Perception of one capture (one VLP-16 scan, one 640x480 image) after loading, per stage.
+
+Run ``python -m bench.perceive``. Three variants side by side in one run, on the same capture
+of the default (frontal) scene and of the inclined scene (seed 11): the seed's "without LSD"
+(the detector's boxes are the arches' edges), the seed's line refinement (one pair of lines
+per box, the two longest) and ours (tiles along the arch, the outermost long lines). Also the
+ablation of Tables 2 and 3: overlap TN / (TN + FN) and precision over every capture.
+
+Boxes: the shipped detector when perception/models/ holds it (its time is the ``detect``
+stage), else the simulator's truth boxes (TRUTH BOXES; ``detect`` is then ~0).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+RUNS = 30
+
+
+def _calib(cs):
+    from perception.camera import Calibration, CameraModel
+
+    c = cs.calib
+    return Calibration(CameraModel(c["K"], c["dist"], c["width"], c["height"]), c["T_lidar_camera"])
+
+
+def _scores(cs, results):
+    from sim.materials import Material
+
+    hit = n_true = n_found = 0
+    for scan, r in zip(cs.scans, results, strict=True):
+        pw = scan.points_world()
+        rock = np.isin(scan.material, [Material.ROCK, Material.SHOTCRETE])
+        seen = np.zeros(len(pw), bool)
+        if r.projection is not None:
+            seen[r.projection.index] = True
+        for b in r.bays:
+            x = np.median(pw[b.raw_index, 0])
+            x0, x1 = min((t["x_range"] for t in cs.truth["bays"]), key=lambda t: abs(np.mean(t) - x))
+            truth = rock & seen & (pw[:, 0] > x0) & (pw[:, 0] < x1)
+            found = np.zeros(len(pw), bool)
+            found[b.raw_index] = True
+            hit += np.count_nonzero(found & truth)
+            n_true += truth.sum()
+            n_found += found.sum()
+    return hit / max(n_true, 1), hit / max(n_found, 1)
+
+
+def main() -> None:
+    """Print the timing table and the ablation."""
+    import sim
+    from kinematics import load_robot
+    from perception.detection import ArchDetector, default_model_path
+    from perception.fusion import FusionConfig, merge_captures, perceive_capture
+    from perception.lines import LineConfig
+
+    robot = load_robot()
+    detector = ArchDetector(threads=2) if default_model_path().is_file() else None
+    load = os.getloadavg()[0]
+    print(f"cores {os.cpu_count()}, load average {load:.1f} (timings scale with it); "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; boxes: "
+          + ("shipped detector" if detector else "TRUTH BOXES (no model in perception/models/)"))
+    variants = {"boxes only": FusionConfig(refine_lines=False),
+                "seed lines (2 longest)": FusionConfig(lines=LineConfig(tile_px=1e6, pick="longest")),
+                "ours (tiles, outer)": FusionConfig()}
+    for name in ("frontal", "inclined"):
+        scene = sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=11)
+        cs = sim.simulate(scene)
+        calib = _calib(cs)
+        k = 2
+        im, pts = cs.images[k], cs.scans[k].points
+        T = robot.T_base_frame(cs.joints[k], "lidar")
+        kw = {"detector": detector} if detector else {"boxes": im.boxes}
+        print(f"\n{name} scene, capture {k}: {len(pts)} points, median of {RUNS} runs [ms]")
+        rows = {}
+        for vname, cfg in variants.items():
+            for _ in range(3):
+                perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
+            tot, stages = [], []
+            for _ in range(RUNS):
+                t0 = time.perf_counter()
+                r = perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
+                tot.append(time.perf_counter() - t0)
+                stages.append(r.times)
+            rows[vname] = (np.median(tot) * 1e3, {s: np.median([t[s] for t in stages]) * 1e3 for s in stages[0]})
+        names = list(next(iter(rows.values()))[1])
+        print(f"{'variant':24s} {'total':>7s} " + " ".join(f"{s:>9s}" for s in names))
+        for vname, (tot, st) in rows.items():
+            print(f"{vname:24s} {tot:7.1f} " + " ".join(f"{st.get(s, 0):9.2f}" for s in names))
+        print(f"ablation over {len(cs.scans)} captures: overlap / precision; arch_x error of merged areas [cm]")
+        for vname, cfg in variants.items():
+            res = [perceive_capture(s.points, i.image, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"),
+                                    frame="base_link", config=cfg,
+                                    **({"detector": detector} if detector else {"boxes": i.boxes}))
+                   for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+            o, p = _scores(cs, res)
+            areas, _ = merge_captures(res)
+            ax = np.array([a["x"] for a in cs.truth["arches"]])
+            err = [abs(x - ax[np.argmin(np.abs(ax - x))]) * 100 for a in areas for x in a.arch_x]
+            print(f"  {vname:24s} overlap {o:.3f}  precision {p:.3f}  bays {len(areas)}  arch_x err "
+                  + (f"median {np.median(err):.1f} max {np.max(err):.1f}" if err else "-"))
+
+
+if __name__ == "__main__":
+    main()
