@@ -6,13 +6,16 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 APT_LIBS := libusb-1.0-0 libgl1 libgomp1
+# the report test opens report.html in headless Chromium
+APT_TEST := chromium
 
-.PHONY: demo test bench lint sysdeps clean train
+.PHONY: demo test bench lint sysdeps testdeps clean train
 
 demo: $(STAMP)
 	$(BIN)/sprayplan demo --out out/demo
+	@echo "report: out/demo/report.html"
 
-test: $(STAMP)
+test: $(STAMP) testdeps
 	@$(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
 
@@ -24,6 +27,9 @@ train: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+testdeps:
+	@$(MAKE) --no-print-directory sysdeps APT_LIBS="$(APT_TEST)"
 
 sysdeps:
 	@if command -v dpkg >/dev/null 2>&1; then \

@@ -41,6 +41,8 @@ class SprayArea:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "arch_x", (float(self.arch_x[0]), float(self.arch_x[1])))
+        object.__setattr__(self, "id", int(self.id))
+        object.__setattr__(self, "score", float(self.score))
         self.validate()
 
     def validate(self) -> None:

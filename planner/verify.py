@@ -70,7 +70,7 @@ def _limit_arrays(traj: JointTrajectory, robot: Robot | None) -> dict[str, np.nd
 def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np.ndarray | None = None,
            surface_normals: np.ndarray | None = None, standoff: float | None = None,
            standoff_tol: float = 0.05, max_angle_deg: float = 10.0, keep_off: float = 0.3,
-           rel_tol: float = 1e-3, geometry_stride: int = 1) -> VerifyReport:
+           rel_tol: float = 1e-3, geometry_stride: int = 1, clearance_every: float = 0.1) -> VerifyReport:
     """Verify ``traj``.
 
     Args:
@@ -84,6 +84,7 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
             the surface [m].
         rel_tol: relative slack on the rate limits for finite-difference round-off.
         geometry_stride: check geometry at every k-th sample.
+        clearance_every: check the clearance every this many seconds [s].
 
     """
     lim = _limit_arrays(traj, robot)
@@ -124,41 +125,54 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         so = float(standoff if standoff is not None else traj.spray.get("standoff", 1.5))
         sigma = float(traj.spray.get("sigma_ref", 0.15))
         spacing = float(np.median(tree.query(P[:: max(len(P) // 500, 1)], k=2)[0][:, 1]))
-        # Nozzle poses of the spray-on samples.
-        Ts = np.array([robot.T_base_frame(q[k]) for k in spray_idx])
-        o, a = Ts[:, :3, 3], Ts[:, :3, 2]
-        # The hit: of the surface points near the expected hit, the one nearest the axis.
-        kq = min(32, len(P))
-        _, nn = tree.query(o + so * a, k=kq)
-        V = P[nn] - o[:, None, :]
-        axial = np.einsum("nkj,nj->nk", V, a)
-        perp = np.linalg.norm(V - axial[..., None] * a[:, None, :], axis=2)
-        j = np.argmin(perp, axis=1)
-        rows = np.arange(len(spray_idx))
-        hit_ok = perp[rows, j] <= max(3 * spacing, 0.05)
-        hit = nn[rows, j]
-        # The surface the jet meets is the footprint's mean plane (points within 2 sigma_ref
-        # of the hit): rock roughness below the footprint does not count as standoff error.
-        ball = tree.query_ball_point(P[hit[hit_ok]], 2 * sigma)
-        m_mean = np.array([P[b].mean(axis=0) for b in ball]) if len(ball) else np.zeros((0, 3))
-        n_mean = np.array([Nrm[b].mean(axis=0) for b in ball]) if len(ball) else np.zeros((0, 3))
-        n_mean /= np.maximum(np.linalg.norm(n_mean, axis=1, keepdims=True), 1e-12)
-        a_ok, o_ok = a[hit_ok], o[hit_ok]
-        facing = np.sign(np.einsum("nj,nj->n", n_mean, -a_ok))
-        n_mean = n_mean * facing[:, None]
-        cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
-        ang_a = np.degrees(np.arccos(cosang))
-        dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
-        so_err_a = np.abs(dist_plane / np.maximum(cosang, 1e-6) - so)
+        so_err_l, ang_l, no_hit = [], [], 0
+        for c0 in range(0, len(spray_idx), 4000):  # in chunks: bounded memory on long jobs
+            so_err, ang, miss = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so, sigma, spacing)
+            so_err_l.append(so_err)
+            ang_l.append(ang)
+            no_hit += miss
+        so_err_a, ang_a = np.concatenate(so_err_l), np.concatenate(ang_l)
         worst["standoff"] = float(so_err_a.max()) if len(so_err_a) else 0.0
         viol["standoff"] = int(np.count_nonzero(so_err_a > standoff_tol))
         worst["angle"] = float(ang_a.max()) if len(ang_a) else 0.0
         viol["angle"] = int(np.count_nonzero(ang_a > max_angle_deg + 1e-6))
-        viol["no_surface"] = int(np.count_nonzero(~hit_ok))
-        checked = int(np.count_nonzero(hit_ok))
-        # Keep-off: nozzle and the moving links' collision shapes, every 0.1 s.
-        clear, who = Clearance(robot, P, cap=keep_off + 1.0).of(q[:: max(int(round(0.1 / dt)), 1)])
+        viol["no_surface"] = int(no_hit)
+        checked = int(len(so_err_a))
+        # Keep-off: nozzle and the moving links' collision shapes, every clearance_every seconds.
+        cl = Clearance(robot, P, cap=keep_off + 1.0)
+        qs = q[:: max(int(round(clearance_every / dt)), 1)]
+        clear = np.concatenate([cl.of(qs[c0:c0 + 500])[0] for c0 in range(0, len(qs), 500)])
         worst["keep_off"] = float(clear.min())
         viol["keep_off"] = int(np.count_nonzero(clear < keep_off))
     ok = all(v == 0 for v in viol.values())
     return VerifyReport(ok, len(q), checked, viol, worst)
+
+
+def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
+              so: float, sigma: float, spacing: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Standoff errors [m] and angles [deg] of the spray samples ``idx``, and how many met no surface."""
+    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
+    o, a = Ts[:, :3, 3], Ts[:, :3, 2]
+    # The hit: of the surface points near the expected hit, the one nearest the axis.
+    kq = min(32, len(P))
+    _, nn = tree.query(o + so * a, k=kq)
+    V = P[nn] - o[:, None, :]
+    axial = np.einsum("nkj,nj->nk", V, a)
+    perp = np.linalg.norm(V - axial[..., None] * a[:, None, :], axis=2)
+    j = np.argmin(perp, axis=1)
+    rows = np.arange(len(idx))
+    hit_ok = perp[rows, j] <= max(3 * spacing, 0.05)
+    hit = nn[rows, j]
+    # The surface the jet meets is the footprint's mean plane (points within 2 sigma_ref of
+    # the hit): rock roughness below the footprint does not count as standoff error.
+    ball = tree.query_ball_point(P[hit[hit_ok]], 2 * sigma)
+    m_mean = np.array([P[b].mean(axis=0) for b in ball]).reshape(-1, 3)
+    n_mean = np.array([Nrm[b].mean(axis=0) for b in ball]).reshape(-1, 3)
+    n_mean /= np.maximum(np.linalg.norm(n_mean, axis=1, keepdims=True), 1e-12)
+    a_ok, o_ok = a[hit_ok], o[hit_ok]
+    facing = np.sign(np.einsum("nj,nj->n", n_mean, -a_ok))
+    n_mean = n_mean * facing[:, None]
+    cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
+    ang = np.degrees(np.arccos(cosang))
+    dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
+    return np.abs(dist_plane / np.maximum(cosang, 1e-6) - so), ang, int(np.count_nonzero(~hit_ok))

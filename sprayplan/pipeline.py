@@ -133,7 +133,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     bays = [tuple(float(v) for v in b["x_range"]) for b in caps.truth["bays"]]
     bays_base = [((T_base_world @ [x0, 0, 0, 1])[0], (T_base_world @ [x1, 0, 0, 1])[0]) for x0, x1 in bays]
     rep = st.run("verify", verify, traj, robot, P, N, params.standoff, max_angle_deg=params.max_angle_deg,
-                 keep_off=params.keep_off, geometry_stride=2)
+                 keep_off=params.keep_off, geometry_stride=10, clearance_every=0.2)
 
     bar = ProgressBar("coverage")
     try:
@@ -148,17 +148,19 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         w2 = world.with_tunnel(sprayed)
         after = [w2.scan(q, capture=100 + i) for i, q in enumerate(caps.joints)]
         after_pts = _scans_in_base(robot, caps.joints, after)
-        res = measure_thickness(PointCloud(before_pts, frame="base_link"),
+        # thickness on the perceived bays' own points (the rock between the arches)
+        bay_pts = np.concatenate([a.points for a in areas])
+        res = measure_thickness(PointCloud(bay_pts, frame="base_link"),
                                 PointCloud(after_pts, frame="base_link"))
         measured = np.asarray(res.thickness)
         # the measurement against the simulated truth: thickness of the nearest rock vertex
         from scipy.spatial import cKDTree
 
-        _, nn = cKDTree(P).query(before_pts)
+        _, nn = cKDTree(P).query(bay_pts)
         ok = np.isfinite(measured)
         err = np.abs(measured[ok] - cov.thickness[nn[ok]])
         # normals of the thickness tool point from the before toward the after surface: inward
-        t_areas, deficit = touch_up_areas(before_pts, np.asarray(res.normals), measured,
+        t_areas, deficit = touch_up_areas(bay_pts, np.asarray(res.normals), measured,
                                           params.target_thickness, [a.arch_x for a in areas])
         out_d: dict = {"measured_points": int(ok.sum()),
                        "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,

@@ -1,6 +1,5 @@
 """The command-line path: `sprayplan robot` and `sprayplan demo`."""
 
-import json
 import subprocess
 import sys
 
@@ -42,15 +41,6 @@ def test_robot_bad_input_exit_2(tmp_path):
 def test_help():
     r = sprayplan("robot", "--help")
     assert r.returncode == 0 and "--urdf" in r.stdout and "reachability" in r.stdout
-
-
-def test_demo_writes_metrics(tmp_path):
-    r = sprayplan("demo", "--out", tmp_path / "run")
-    assert r.returncode == 0, r.stderr
-    assert "still to come" in r.stdout
-    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    full = [row["x"] for row in m["reachability"] if row["all"] == 1.0]
-    assert min(full) == 9.0
 
 
 def test_example_runs():

@@ -128,3 +128,24 @@ def test_transform_round_trip(boom, u):
     assert np.allclose(T_ab @ T_ba, np.eye(4), atol=TOL["transform_roundtrip"])
     # the mount is rigid: T_lidar_camera does not depend on q
     assert np.allclose(T_ab, boom.T_a_b(boom.neutral(), "lidar", "camera_optical"), atol=1e-12)
+
+
+def test_collision_shapes_follow_the_boom(boom):
+    """The outer and inner boom cylinders lie along the telescope axis; the nozzle arm ends at the tip."""
+    shapes = {link: (T, kind, size) for link, T, kind, size in boom.collision_shapes()}
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = rng.uniform(boom.limits.lower, boom.limits.upper)
+        d = boom.jacobian(q, "telescope_link")[:3, 2]  # direction the telescope extends
+        d /= np.linalg.norm(d)
+        for link in ("lift_link", "telescope_link"):
+            T = boom.T_base_frame(q, link) @ shapes[link][0]
+            assert abs(T[:3, 2] @ d) > 1 - 1e-9, link
+        T_arm = boom.T_base_frame(q, "tilt_link") @ shapes["tilt_link"][0]
+        tip = T_arm[:3, 3] + T_arm[:3, 2] * shapes["tilt_link"][2][1] / 2
+        ends = [tip, T_arm[:3, 3] - T_arm[:3, 2] * shapes["tilt_link"][2][1] / 2]
+        assert min(np.linalg.norm(e - boom.T_base_frame(q, "nozzle")[:3, 3]) for e in ends) < 1e-3
+        # the outer boom starts near the lift axis and the inner boom ends at the wrist
+        T_in = boom.T_base_frame(q, "telescope_link") @ shapes["telescope_link"][0]
+        far = T_in[:3, 3] + T_in[:3, 2] * shapes["telescope_link"][2][1] / 2
+        assert np.linalg.norm(far - boom.T_base_frame(q, "telescope_link")[:3, 3]) < 1e-6

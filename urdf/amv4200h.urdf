@@ -10,7 +10,7 @@
   <link name="slew_link">
   </link>
   <link name="lift_link">
-    <collision><origin xyz="0 0 3.3999999999999999" rpy="0 0 0"/><geometry><cylinder radius="0.16" length="6.4"/></geometry></collision>
+    <collision><origin xyz="0.35499999999999998 -3.3999999999999999 0" rpy="1.5707963267948966 0 0"/><geometry><cylinder radius="0.16" length="6.4"/></geometry></collision>
   </link>
   <link name="telescope_link">
     <collision><origin xyz="0 0 -3" rpy="0 0 0"/><geometry><cylinder radius="0.11" length="6.0"/></geometry></collision>

@@ -103,10 +103,15 @@ def build() -> str:
     geom = {
         "base_link": [(trans(-0.5, 0, 0.85), '<box size="6.0 2.5 1.3"/>')],
         "boom_mount": [(trans(0, 0, 0.25), '<cylinder radius="0.35" length="0.5"/>')],
-        "lift_link": [(trans(0, 0, 3.4), '<cylinder radius="0.16" length="6.4"/>')],
+
         "telescope_link": [(trans(0, 0, -3.0), '<cylinder radius="0.11" length="6.0"/>')],
         "wrist_link": [(np.eye(4), '<box size="0.30 0.30 0.30"/>')],
     }
+    # The outer boom runs along the telescope's axis, which in lift_link is the z axis of the
+    # telescope joint's origin (DH row 2's constants), from 0.2 m to 6.6 m out.
+    T_lift_tel = const_part(DH[1])
+    a, b = (T_lift_tel @ [0, 0, 0.2, 1])[:3], (T_lift_tel @ [0, 0, 6.6, 1])[:3]
+    geom["lift_link"] = [(cylinder_between(a, b), '<cylinder radius="0.16" length="6.4"/>')]
     # The nozzle arm: a cylinder from the tilt axis to the nozzle tip (in tilt_link, the tip
     # lies off the axis, by DH rows 5-6).
     tip = (const_part(DH[4]) @ const_part(DH[5]))[:3, 3]

@@ -1,0 +1,118 @@
+"""The main job end to end, and its figures recomputed independently from the files alone."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests.conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "run"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "demo", "--out", str(out)], cwd=REPO,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return out
+
+
+@pytest.mark.slow
+def test_demo_writes_every_file(run_dir):
+    for name in ("spray_areas.json", "trajectory.json", "coverage.json", "metrics.json", "thickness.ply",
+                 "report.html", "capture/captures.json"):
+        assert (run_dir / name).is_file(), name
+    m = json.loads((run_dir / "metrics.json").read_text())
+    assert set(m["stages_s"]) >= {"simulate", "perceive", "plan", "verify", "coverage", "closed loop"}
+    assert m["verify"]["ok"]
+    areas = json.loads((run_dir / "spray_areas.json").read_text())
+    assert areas["frame"] == "base_link" and len(areas["areas"]) == 3
+    html = (run_dir / "report.html").read_text()
+    assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
+
+
+def _dh_nozzle(q):
+    """Nozzle pose in base_link by the facts file's DH table, written out again here."""
+    rows = [(q[0], 0.505, -0.235, math.pi / 2), (q[1] + math.pi / 2, 0, 0.355, math.pi / 2),
+            (0, q[2], 0, 0), (q[3], 0, -0.20098, math.pi / 2), (q[4], -0.00837, -0.345, -math.pi / 2),
+            (0, 0.6928, 0, 0)]
+    T = np.eye(4)
+    T[:3, 3] = (2.0, 0.0, 1.6)
+    for th, d, a, al in rows:
+        ct, s, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
+        T = T @ np.array([[ct, -s * ca, s * sa, a * ct], [s, ct * ca, -ct * sa, a * s], [0, sa, ca, d], [0, 0, 0, 1]])
+    return T[:3, 3], T[:3, 2]
+
+
+@pytest.mark.slow
+def test_coverage_agrees_with_an_independent_recomputation(run_dir):
+    from perception.io import read_ply
+
+    traj = json.loads((run_dir / "trajectory.json").read_text())
+    sp = traj["spray"]
+    ply = read_ply(run_dir / "thickness.ply")
+    P = ply.points
+    thick = np.asarray(ply.fields["thickness"], float)
+    m = json.loads((run_dir / "metrics.json").read_text())
+    grid = m["thickness_grid"]
+    ns, nx = grid["ns"], grid["nx"]
+    # coverage.json's first (before touch-up) figures come from trajectory.json alone; recompute
+    # the thickness at 40 rock points of the middle bay by brute force over every spray sample.
+    cov = json.loads((run_dir / "coverage.json").read_text())
+    bay = cov["bays"][1]
+    x = P[:, 0]
+    mid = np.flatnonzero((x > bay["x_range"][0] + 0.2) & (x < bay["x_range"][1] - 0.2))
+    rng = np.random.default_rng(7)
+    pick = rng.choice(mid, 40, replace=False)
+    # the rock normal: from the grid neighbours of the point, facing the tunnel centre
+    G = P.reshape(ns, nx, 3)
+    noz = [_dh_nozzle(p["positions"]) for p in traj["points"] if p["spray_on"]]
+    O = np.array([o for o, _ in noz])
+    A = np.array([a for _, a in noz])
+    Q, reb, sig_ref, so = sp["flow_rate_m3_s"], sp["rebound"], sp["sigma_ref"], sp["standoff"]
+    before = np.zeros(len(pick))
+    for i, k in enumerate(pick):
+        r_, c_ = divmod(int(k), nx)
+        t1 = G[min(r_ + 1, ns - 1), c_] - G[max(r_ - 1, 0), c_]
+        t2 = G[r_, min(c_ + 1, nx - 1)] - G[r_, max(c_ - 1, 0)]
+        n = np.cross(t1, t2)
+        n /= np.linalg.norm(n)
+        if n @ (np.array([P[k, 0], 0.0, 3.5]) - P[k]) < 0:
+            n = -n
+        v = P[k] - O
+        d = np.einsum("ij,ij->i", v, A)
+        ok = d > 0
+        r2 = np.einsum("ij,ij->i", v, v) - d * d
+        sg = sig_ref * np.maximum(d, 1e-9) / so
+        cos_t = np.maximum(-(v @ n) / np.linalg.norm(v, axis=1), 0)
+        rate = (1 - reb) * Q * np.exp(-r2 / (2 * sg * sg)) / (2 * np.pi * sg * sg) * cos_t
+        before[i] = np.sum(rate[ok]) * traj["dt"]
+    # thickness.ply holds the final (after touch-up) field, which only adds material
+    assert np.all(thick[pick] >= before - 2e-3)
+    # the before-touch-up mean of the bay agrees with the sampled recomputation within 5 %
+    assert np.mean(before) == pytest.approx(bay["mean"], rel=0.05)
+    # and the lower bound follows the documented formula from the bay's area
+    assert bay["lower_bound_s"] == pytest.approx(bay["area_m2"] * cov["target_thickness"] / ((1 - reb) * Q), rel=1e-3)
+
+
+@pytest.mark.slow
+def test_report_loads_in_headless_chromium(run_dir, tmp_path):
+    import shutil
+
+    import cv2
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe, "chromium is installed by `make test` (Debian package chromium)"
+    shot = tmp_path / "report.png"
+    r = subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0",
+                        f"--screenshot={shot}", "--window-size=1200,2400", "--virtual-time-budget=5000",
+                        (run_dir / "report.html").as_uri()], capture_output=True, text=True, timeout=180)
+    assert shot.is_file(), r.stderr[-2000:]
+    console = [ln for ln in r.stderr.splitlines() if "CONSOLE" in ln or "Uncaught" in ln]
+    assert not [ln for ln in console if "Error" in ln or "Uncaught" in ln], console
+    img = cv2.imread(str(shot))
+    assert img is not None and img.shape[0] >= 2000
+    assert img.std() > 20  # plots drawn, not a blank page
