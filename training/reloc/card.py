@@ -1,0 +1,82 @@
+"""Write the relocalization model card (perception/models/<name>.md) from the run's JSON and the bench's.
+
+``python -m training.reloc.card [--name reloc_long_tunnel] [--bench out/bench_reloc.json]``: every
+figure in the card is one the training run or ``python -m bench.reloc`` measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+__all__ = ["card_text", "main"]
+
+MODELS = Path(__file__).resolve().parents[2] / "perception" / "models"
+
+
+def _row(name: str, s: dict) -> str:
+    lm = "-" if s.get("median_m_localised") is None else f"{s['median_m_localised']:.3f}"
+    return (f"| {name} | {s['median_m']:.3f} | {s['median_deg']:.2f} | {s['within_0.5m']:.0%} | {s['localised']:.0%} "
+            f"| {lm} | {s['wrong_confident']} | {s['median_ms']:.1f} | {s['median_cpu_ms']:.1f} |")
+
+
+def card_text(meta: dict, bench: dict | None) -> str:
+    """Markdown of the card."""
+    t = meta["training"]
+    lines = [
+        f"# Model card: {meta['model']}",
+        "",
+        "LiDAR relocalization regressor (seed 002): one VLP-16 scan, projected to three height slices",
+        "(perception.reloc.project_slices, 9 x 448 x 448), to the LiDAR's [x, y, z, yaw] in the map of",
+        "`sim.long_tunnel.LongTunnel()` (160 m; profile changes, niches, cross passages, duct end, lamps,",
+        "parked equipment). DenseNet-style: Table 1's six blocks and kernels, dense connections through",
+        "resize modules, three fully connected layers; narrowed for 2 CPU cores (training/reloc/model.py).",
+        "",
+        "**Synthetic data only, and only for this map.** `sprayplan relocalize` uses it only for a map whose",
+        f"fingerprint (sha256 of the float32 points) is `{meta['map_sha256'][:16]}...`; any other map falls",
+        "back to Scan Context retrieval + ICP, or gets its own model from `sprayplan train-reloc`.",
+        "",
+        "## Data and seeds",
+        f"- Training: {t['steps']} steps x {t['batch']} scans = {t['scans']} scans, each ray-cast fresh at a",
+        "  seeded pose (x uniform over [4, 156] m, y +-1.2 m, height 2.0 +- 0.1 m, yaw +-12 deg) with seeded",
+        f"  noise (seeds (seed, step), seed {t['seed']}); no scan is repeated.",
+        "- Held-out drive (bench): pose seed 900 and noise seeds 900000 + k, never used in training.",
+        "",
+        "## Training",
+        f"- Command: `{t['command']}` ({t['minutes']} min on {t['threads']} shared CPU threads).",
+        "- Loss: Huber terms of eq. 2 and 3 (lambda 0.5 on z, beta 20 m/rad on yaw, delta 1). Adam, lr 1e-3,",
+        "  inverse-time decay 2e-4 per step, batch 16 (as the seed).",
+        f"- Final training loss (mean of the last steps): {t['final_loss']:.3f}.",
+        "",
+        "## Size",
+        f"- `{meta['model']}.onnx`: {meta['bytes'] / 2**20:.2f} MiB, sha256 `{meta['sha256']}`.",
+        f"- Widths {meta['widths']} (Table 1: 9, 64, 128, 256, 512, 512).",
+    ]
+    if bench:
+        sim = bench["sim"]
+        lines += ["", f"## Metrics (held-out drive, {next(iter(sim['methods'].values()))['scans']} scans; "
+                  "`python -m bench.reloc`)", "",
+                  "| method | median m | median deg | <= 0.5 m | localised | localised median m | wrong confident "
+                  "| wall ms | CPU ms |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += [_row(m, s) for m, s in sim["methods"].items()]
+        lines += ["", "Wall times on a shared 2-core machine carry other processes' load; CPU ms is the process's",
+                  "CPU time (all threads) per scan."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    """Write the card."""
+    ap = argparse.ArgumentParser(prog="python -m training.reloc.card", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--name", default="reloc_long_tunnel")
+    ap.add_argument("--models", type=Path, default=MODELS)
+    ap.add_argument("--bench", type=Path, default=Path("out/bench_reloc.json"))
+    a = ap.parse_args(argv)
+    meta = json.loads((a.models / f"{a.name}.json").read_text())
+    bench = json.loads(a.bench.read_text()) if a.bench.is_file() else None
+    (a.models / f"{a.name}.md").write_text(card_text(meta, bench))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
