@@ -37,6 +37,9 @@ class FusionConfig:
     voxel: output point spacing [m] (points and normals averaged per voxel).
     normal_k: neighbours of the PCA normal of each output point (16 voxels of 5 cm span the
         VLP-16's neighbouring rings).
+    max_step: output points standing farther than this [m] out of their neighbours' surface
+        are dropped (slivers of flange or web at a bay's edges, which tilt the planner's and
+        verifier's local planes).
     min_depth: points closer than this in front of the camera count as behind it [m].
     edge_step_px: sample spacing along an arch's edges for its plane [px].
     depth_radius_px: LiDAR points within this many pixels give an edge sample its depth.
@@ -55,6 +58,7 @@ class FusionConfig:
     min_bay_points: int = 30
     voxel: float = 0.05
     normal_k: int = 16
+    max_step: float = 0.04
     min_depth: float = 0.1
     edge_step_px: float = 8.0
     depth_radius_px: float = 25.0
@@ -126,7 +130,11 @@ def _voxels(P: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray) -> np.ndarray:
-    """PCA normals of the k nearest points, flipped toward ``towards`` (the sensor)."""
+    """PCA normals of the k nearest points, and each point's step out of its neighbours.
+
+    Normals are flipped toward ``towards`` (the sensor); the step is the distance [m] from
+    the neighbours' centroid along the normal.
+    """
     from scipy.spatial import cKDTree
 
     k = min(k, len(points))
@@ -140,7 +148,8 @@ def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray) -> np.nda
     n = np.linalg.eigh(cov)[1][:, :, 0]
     flip = np.einsum("ij,ij->i", towards - points, n) < 0
     n[flip] *= -1
-    return n
+    step = np.abs(np.einsum("ij,ij->i", points - nb.mean(axis=1), n))
+    return n, step
 
 
 def _edge_points(edges: ArchEdges, which: int, cfg: FusionConfig, calib: Calibration,
@@ -375,8 +384,12 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     times["cluster"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    bay_lidar = [(i, raw, ncand, p, _estimate_normals(p, cfg.normal_k, np.zeros(3)))
-                 for i, raw, ncand, p in kept]
+    bay_lidar = []
+    for i, raw, ncand, p in kept:
+        n, step = _estimate_normals(p, cfg.normal_k, np.zeros(3))
+        ok = step <= cfg.max_step  # slivers of flange or web at the bay's edges stand out
+        if ok.sum() >= 3:
+            bay_lidar.append((i, raw, ncand, p[ok], n[ok]))
     times["normals"] = time.perf_counter() - t
 
     t = time.perf_counter()
