@@ -168,3 +168,14 @@ def test_obstacles_scene_key_is_validated():
                 [{"kind": "person", "position": [1, 2, 0], "height": 2}], "person"):
         with pytest.raises(BadInput, match="obstacles"):
             sim.load_scene({"obstacles": bad})
+
+
+def test_safety_api_is_sorted_and_importable():
+    import perception.safety as ps
+    import planner
+
+    assert list(ps.__all__) == sorted(ps.__all__)
+    for name in ps.__all__:
+        assert getattr(ps, name) is not None
+    assert "SafetyPipeline" in __import__("perception").__all__
+    assert {"InterlockConfig", "apply_interlock"} <= set(planner.__all__)

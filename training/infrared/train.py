@@ -103,17 +103,21 @@ def evaluate(model_path: Path, images, boxes, classes, threads: int = 2) -> dict
     from perception.safety.detector import InfraredDetector
 
     det = InfraredDetector(model_path, score_threshold=0.05, threads=threads)
-    dets, truth, times = {}, {}, []
+    dets, truth = {}, {}
     for i, img in enumerate(images):
-        t = time.perf_counter()
-        out = det.detect(img)
-        times.append(time.perf_counter() - t)
-        dets[str(i)] = [(d.box, d.score, d.class_id) for d in out]
+        dets[str(i)] = [(d.box, d.score, d.class_id) for d in det.detect(img)]
         truth[str(i)] = [(b, int(c)) for b, c in zip(boxes[i], classes[i], strict=True)]
     m, per = mean_average_precision(dets, truth, 0.5)
+    # latency at the operating threshold (0.3, the command's default), after warm-up
+    run = InfraredDetector(model_path, score_threshold=0.3, threads=threads)
+    times = []
+    for img in list(images[:40]) * 2:
+        t = time.perf_counter()
+        run.detect(img)
+        times.append(time.perf_counter() - t)
     return {"map50": round(m, 4), "ap50": {det.classes[c]: round(r.ap, 4) for c, r in per.items()},
             "positives": {det.classes[c]: r.positives for c, r in per.items()}, "images": len(images),
-            "latency_ms_median": round(float(np.median(times[5:] if len(times) > 10 else times) * 1e3), 2)}
+            "latency_ms_median": round(float(np.median(times[10:]) * 1e3), 2)}
 
 
 def main(argv=None) -> int:
@@ -128,8 +132,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training.infrared.train", description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=Path("training/data"))
     ap.add_argument("--out", type=Path, default=Path("perception/models"))
-    ap.add_argument("--epochs", type=int, default=14)
-    ap.add_argument("--full-epochs", type=int, default=3)
+    ap.add_argument("--epochs", type=int, default=36)
+    ap.add_argument("--full-epochs", type=int, default=4)
     ap.add_argument("--train-scenes", type=int, default=100)
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--threads", type=int, default=1,
