@@ -140,6 +140,7 @@ def _angle_deg(Ra, Rb):
     return np.degrees(Rotation.from_matrix(Ra.T @ Rb).magnitude())
 
 
+@pytest.mark.slow
 def test_extrinsics_from_estimated_poses(intrinsics):
     cam = intrinsics.camera
     views = []
