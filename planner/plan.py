@@ -281,12 +281,24 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
 
     plans = []
     fitted = [(a, fit_surface(a.points, a.normals, a.arch_planes)) for a in areas]
-    for area, surf in fitted:
-        ax = _arch_coordinates(area, surf)
-        passes = raster(area.id, surf, ax, params)
+    spans = [_arch_coordinates(a, surf) for a, surf in fitted]
+    for (area, surf), ax in zip(fitted, spans, strict=True):
+        # Where a neighbouring bay of this job shares an arch (its plane within a flange and a
+        # half), both bays' lines end at the middle between the two planes.
+        lo, hi = ax[0] - params.overrun, ax[1] + params.overrun
+        share = 2 * params.overrun + 0.1
+        for o in spans:
+            if o is ax:
+                continue
+            if abs(o[1] - ax[0]) < share:
+                lo = 0.5 * (o[1] + ax[0])
+            if abs(o[0] - ax[1]) < share:
+                hi = 0.5 * (o[0] + ax[1])
+        passes = (raster(area.id, surf, ax, params, (lo, hi)) if raster is raster_passes
+                  else raster(area.id, surf, ax, params))
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
         # so that neighbouring bays tile the lining.
-        area_m2 = surf.profile_length * (ax[1] - ax[0] + 2 * params.overrun)
+        area_m2 = surf.profile_length * (hi - lo)
         plans.append((area, surf, ax, passes, area_m2))
     total_passes = sum(len(p[3]) for p in plans)
 

@@ -79,12 +79,17 @@ def _line_s_values(surf: ProfileSurface, spacing: float, offset: float) -> list[
 
 
 def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float],
-                  params: SprayParams) -> list[SprayPass]:
-    """The ordered spray passes of one bay (before IK; poses follow from the normals)."""
+                  params: SprayParams, x_ends: tuple[float, float] | None = None) -> list[SprayPass]:
+    """The ordered spray passes of one bay (before IK; poses follow from the normals).
+
+    Lines run from ``x_ends[0]`` to ``x_ends[1]`` (default: each arch plane plus ``overrun``);
+    the planner sets them to the middle of an arch that two bays of the job share, so that
+    neighbouring bays' lines meet there whichever arch face perception reports.
+    """
     spacing = params.spacing
     step = params.sample_step
     radius = max(params.sigma_ref, 2 * step)
-    x0, x1 = arch_x[0] - params.overrun, arch_x[1] + params.overrun
+    x0, x1 = x_ends if x_ends is not None else (arch_x[0] - params.overrun, arch_x[1] + params.overrun)
     # The first layer's lines leave a strip along each arch to the embed passes: an embed pass
     # lays (1 - rebound) Q / v_embed of material per metre of arch, which is the first layer's
     # thickness over a strip e wide.

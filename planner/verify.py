@@ -139,7 +139,7 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         viol["no_surface"] = int(no_hit)
         checked = int(len(so_err_a))
         # Keep-off: nozzle and the moving links' collision shapes, every clearance_every seconds.
-        cl = Clearance(robot, P, cap=keep_off + 1.0)
+        cl = Clearance(robot, P, cap=keep_off + 0.2)  # clearances beyond keep_off + 0.2 m read as that
         qs = q[:: max(int(round(clearance_every / dt)), 1)]
         clear = np.concatenate([cl.of(qs[c0:c0 + 500])[0] for c0 in range(0, len(qs), 500)])
         worst["keep_off"] = float(clear.min())

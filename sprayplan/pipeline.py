@@ -159,8 +159,13 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         _, nn = cKDTree(P).query(bay_pts)
         ok = np.isfinite(measured)
         err = np.abs(measured[ok] - cov.thickness[nn[ok]])
+        # A LiDAR's range noise is as large as the +-10 % band: judge "thin" on the median over
+        # a footprint (2 sigma_ref), not point by point.
+        tree = cKDTree(bay_pts)
+        smooth = np.array([np.nanmedian(measured[b]) if np.isfinite(measured[b]).any() else np.nan
+                           for b in tree.query_ball_point(bay_pts, 2 * params.sigma_ref)])
         # normals of the thickness tool point from the before toward the after surface: inward
-        t_areas, deficit = touch_up_areas(bay_pts, np.asarray(res.normals), measured,
+        t_areas, deficit = touch_up_areas(bay_pts, np.asarray(res.normals), smooth,
                                           params.target_thickness, [a.arch_x for a in areas])
         out_d: dict = {"measured_points": int(ok.sum()),
                        "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,
@@ -178,8 +183,18 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                 from planner.coverage import Coverage
 
                 thick = cov.thickness + extra.thickness
-                cov2 = _restat(Coverage(thick, cov.bays, cov.target_thickness, traj.duration + traj2.duration),
+                cand = _restat(Coverage(thick, cov.bays, cov.target_thickness, traj.duration + traj2.duration),
                                P, A, bays_base, params, traj, traj2)
+                # The deposition model predicts the touch-up before the boom moves: keep it only
+                # if it makes the lining more uniform.
+                before_share = np.mean([b.within_10pct for b in cov.bays])
+                after_share = np.mean([b.within_10pct for b in cand.bays])
+                out_d["predicted_within_10pct"] = [round(before_share, 4), round(after_share, 4)]
+                if after_share > before_share:
+                    cov2 = cand
+                else:
+                    out_d["touch_up_rejected"] = "predicted to make the lining less uniform"
+                    traj2 = None
             except SprayplanError as e:
                 out_d["touch_up_error"] = str(e)
         return measured, out_d, cov2, traj2
