@@ -33,6 +33,10 @@ class FusionConfig:
         bodies standing clear of the rock (pipes, ducts: >= 0.2 m inside the arches + gap).
     min_cluster_share: clusters with at least this share of the largest cluster's points are
         kept with it (a bay cut in two by an occlusion shadow).
+    same_arch_overlap: boxes whose extents across the arch overlap by this share of the
+        narrower are pieces of one arch and are joined.
+    extend_px: a bay reaches this far [px] along the arch beyond the end of one of its two
+        arches' boxes (a detector's box may stop short of the image border).
     min_bay_points: fewer found points than this: no bay.
     voxel: output point spacing [m] (points and normals averaged per voxel).
     normal_k: neighbours of the PCA normal of each output point (16 voxels of 5 cm span the
@@ -55,6 +59,8 @@ class FusionConfig:
 
     d_th: float = 0.3
     min_cluster_share: float = 0.2
+    same_arch_overlap: float = 0.6
+    extend_px: float = 100.0
     min_bay_points: int = 30
     voxel: float = 0.05
     normal_k: int = 16
@@ -116,6 +122,32 @@ class CaptureResult:
     times: dict[str, float]
     reason: str | None = None
     notes: list[str] = field(default_factory=list)
+
+
+def _merge_boxes(boxes: np.ndarray, scores: np.ndarray, horizontal: bool,
+                 min_overlap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes of one arch (a detector splits a long arch into pieces) joined into one.
+
+    Two boxes are one arch where their extents across the arch overlap by at least
+    ``min_overlap`` of the narrower; neighbouring arches, even curved ones, overlap far less.
+    """
+    c0, c1 = (1, 3) if horizontal else (0, 2)
+    out = [[b.copy(), float(s)] for b, s in zip(boxes, scores, strict=True)]
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i][0], out[j][0]
+                inter = min(a[c1], b[c1]) - max(a[c0], b[c0])
+                if inter >= min_overlap * min(a[c1] - a[c0], b[c1] - b[c0]):
+                    out[i] = [np.r_[np.minimum(a[:2], b[:2]), np.maximum(a[2:], b[2:])], max(out[i][1], out[j][1])]
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return np.array([o[0] for o in out]).reshape(-1, 4), np.array([o[1] for o in out])
 
 
 def _voxels(P: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -317,6 +349,7 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
 
     t = time.perf_counter()
     horizontal = bool(np.sum((bx[:, 2] - bx[:, 0]) - (bx[:, 3] - bx[:, 1])) >= 0)
+    bx, sc = _merge_boxes(bx, sc, horizontal, cfg.same_arch_overlap)
     if cfg.refine_lines:
         arches = [refine_box(img, b, horizontal, s, cfg.lines) for b, s in zip(bx, sc, strict=True)]
     else:
@@ -340,17 +373,20 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
 
     t = time.perf_counter()
     a, c = arches[0].from_image(proj.uv)
-    inside, lo, hi = [], [], []
+    inside, reach, lo, hi = [], [], [], []
     for e in arches:
         a0, a1 = e.a_range
         inside.append((a >= a0) & (a <= a1))
+        # a detector box may stop short of where the arch leaves the image: its end tiles'
+        # lines carry on for ``extend_px`` to bound the bay beside it
+        reach.append((a >= a0 - cfg.extend_px) & (a <= a1 + cfg.extend_px))
         b = e.bounds(a)
         lo.append(b[0])
         hi.append(b[1])
     candidates = []
     notes: list[str] = []
     for i in range(len(arches) - 1):
-        both = inside[i] & inside[i + 1]
+        both = (inside[i] & reach[i + 1]) | (reach[i] & inside[i + 1])
         if not both.any():
             continue
         gap = np.median(lo[i + 1][both] - hi[i][both])
