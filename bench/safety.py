@@ -7,11 +7,12 @@ that no training or tuning used:
 2. Distance (seed 001's: radar origin to the cluster's nearest point, horizontal) against truth
    over the obstacles of 12 random scenes x 2 frames; detection share of the obstacles.
 3. The shipped infrared detector: mAP@0.5 on training/data/ir_test.npz (rendered if missing)
-   and its median latency (2 threads).
+   and its median latency (wall and CPU time, 1 onnxruntime thread).
 4. A whole safety frame (denoise, detect, both radars, fusion, passable): median [ms].
 """
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -111,7 +112,7 @@ def detector():
     if not test.is_file():
         render_ir_set(test, 30, 5, seed=77)
     ims, bx, cl = load_ir_set(test)
-    return {"model": model.name, **evaluate(model, ims, bx, cl, threads=2)}
+    return {"model": model.name, **evaluate(model, ims, bx, cl, threads=1)}
 
 
 def frame_timing(frames: int = 20):
@@ -125,7 +126,7 @@ def frame_timing(frames: int = 20):
     rng = np.random.default_rng(99)
     w = SafetyWorld(sim.load_scene({"seed": 8080, "obstacles": [
         {"kind": o.kind, "position": list(o.position), "yaw": o.yaw} for o in random_obstacles(rng, 3)]}))
-    det = InfraredDetector(threads=2) if default_ir_model_path().is_file() else None
+    det = InfraredDetector() if default_ir_model_path().is_file() else None
     pipe = SafetyPipeline(w.mounts, w.infrared.K, detector=det)
     data = []
     for i in range(frames):
@@ -136,10 +137,13 @@ def frame_timing(frames: int = 20):
         pipe.process(img, cl)
     stages = []
     for img, cl in data:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = pipe.process(img, cl)
-        stages.append({**r.timings, "wall": (time.perf_counter() - t0) * 1e3})
-    return {"frames": frames, "detector": det is not None,
+        stages.append({**r.timings, "wall": (time.perf_counter() - t0) * 1e3, "cpu": (time.process_time() - c0) * 1e3})
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    # on a shared machine wall time grows with the load; the process CPU time (all its threads)
+    # is what the frame costs, an upper bound of its wall time on 2 free cores
+    return {"frames": frames, "detector": det is not None, "load_average_1min": round(load, 2),
             "median_ms": {k: round(float(np.median([s[k] for s in stages])), 2) for k in stages[0]}}
 
 

@@ -24,9 +24,13 @@ def default_ir_model_path() -> Path:
 
 
 class InfraredDetector(ArchDetector):
-    """Person / machine / obstacle boxes in an infrared image (defaults: the shipped model, 2 threads)."""
+    """Person / machine / obstacle boxes in an infrared image (defaults: the shipped model, 1 thread).
+
+    One onnxruntime thread: the model needs about 5 ms of CPU per frame, and the other core of a
+    2-core computer runs the denoiser and the radars; two threads only spin against each other.
+    """
 
     def __init__(self, model: str | Path | None = None, score_threshold: float = 0.3,
-                 iou_threshold: float = 0.45, threads: int = 2) -> None:
+                 iou_threshold: float = 0.45, threads: int = 1) -> None:
         super().__init__(model if model is not None else default_ir_model_path(), score_threshold,
                          iou_threshold, threads)

@@ -33,8 +33,9 @@ def card_text(m: dict) -> str:
         "## Results (test set)",
         f"- mAP@0.5 (VOC all-point): **{t['map50']:.3f}**; AP@0.5 per class: {ap}; boxes: {pos}; "
         f"{t['images']} images.",
-        f"- Median latency of `InfraredDetector.detect` (letterbox, onnxruntime, NMS), 2 threads: "
-        f"{t['latency_ms_median']:.1f} ms.",
+        f"- Median latency of `InfraredDetector.detect` (letterbox, onnxruntime, NMS), {t.get('threads', 2)} "
+        f"thread(s): {t['latency_ms_median']:.1f} ms wall on a shared machine"
+        + (f", {t['cpu_ms_median']:.1f} ms of CPU time" if "cpu_ms_median" in t else "") + ".",
         f"- Training subset (100 images): mAP@0.5 {m['train_subset']['map50']:.3f}.",
         "",
         "## Limits",

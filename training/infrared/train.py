@@ -97,8 +97,12 @@ def train(model, images, boxes, classes, epochs: int, full_epochs: int, lr: floa
     return hist
 
 
-def evaluate(model_path: Path, images, boxes, classes, threads: int = 2) -> dict:
-    """mAP@0.5 (VOC all-point) per class on a set, and the median latency of one frame [ms]."""
+def evaluate(model_path: Path, images, boxes, classes, threads: int = 1) -> dict:
+    """mAP@0.5 (VOC all-point) per class on a set, and the median latency of one frame [ms].
+
+    Latency is wall time and process CPU time (all threads) of ``InfraredDetector.detect``; on a
+    shared, loaded machine the wall time grows with the load, the CPU time does not.
+    """
     from perception.metrics import mean_average_precision
     from perception.safety.detector import InfraredDetector
 
@@ -110,14 +114,16 @@ def evaluate(model_path: Path, images, boxes, classes, threads: int = 2) -> dict
     m, per = mean_average_precision(dets, truth, 0.5)
     # latency at the operating threshold (0.3, the command's default), after warm-up
     run = InfraredDetector(model_path, score_threshold=0.3, threads=threads)
-    times = []
+    times, cpu = [], []
     for img in list(images[:40]) * 2:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         run.detect(img)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     return {"map50": round(m, 4), "ap50": {det.classes[c]: round(r.ap, 4) for c, r in per.items()},
             "positives": {det.classes[c]: r.positives for c, r in per.items()}, "images": len(images),
-            "latency_ms_median": round(float(np.median(times[10:]) * 1e3), 2)}
+            "latency_ms_median": round(float(np.median(times[10:]) * 1e3), 2),
+            "cpu_ms_median": round(float(np.median(cpu[10:]) * 1e3), 2), "threads": threads}
 
 
 def main(argv=None) -> int:
@@ -138,7 +144,7 @@ def main(argv=None) -> int:
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads (1: on a loaded 2-core machine 2 threads spin and run 10x slower)")
-    ap.add_argument("--eval-threads", type=int, default=2, help="onnxruntime threads of the evaluation")
+    ap.add_argument("--eval-threads", type=int, default=1, help="onnxruntime threads of the evaluation")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)

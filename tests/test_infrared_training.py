@@ -1,0 +1,107 @@
+"""The infrared detector's training code: SE-C3 network, decode, CIoU, the focal loss's dynamic weights."""
+
+import numpy as np
+import pytest
+import torch
+
+
+@pytest.fixture(scope="module")
+def model():
+    from training.infrared.config import IRConfig
+    from training.infrared.model import IRYolo
+
+    torch.manual_seed(0)
+    return IRYolo(IRConfig()).eval()
+
+
+def test_one_channel_input_three_scales_and_se_in_every_c3(model):
+    from training.infrared.model import C3SE, SE
+
+    with torch.no_grad():
+        outs = model(torch.rand(1, 1, 288, 384))
+    assert [tuple(o.shape) for o in outs] == [(1, 3, 8, 36, 48), (1, 3, 8, 18, 24), (1, 3, 8, 9, 12)]
+    c3 = [m for m in model.modules() if isinstance(m, C3SE)]
+    assert len(c3) == 8 and all(isinstance(m.se, SE) for m in c3)
+    assert model.stem[0].in_channels == 1 and model.stem[0].out_channels == model.cfg.widths[0]
+    se = SE(8, 4)
+    y = torch.rand(1, 8, 5, 5)
+    s = se.fc(y)
+    assert torch.allclose(se(y), y * s) and s.shape == (1, 8, 1, 1)
+    assert 0 <= float(s.min()) <= float(s.max()) <= 1
+
+
+def test_decode_rows_and_onnx_agree(model, tmp_path):
+    import onnxruntime as ort
+
+    from training.infrared.model import ExportWrapper
+
+    w = ExportWrapper(model).eval()
+    x = torch.rand(1, 1, 288, 384)
+    with torch.no_grad():
+        rows = w(x).numpy()
+    assert rows.shape == (1, 3 * (36 * 48 + 18 * 24 + 9 * 12), 8)
+    r = rows[0]
+    assert np.all(r[:, 2] >= r[:, 0]) and np.all(r[:, 3] >= r[:, 1])
+    assert np.all(r[:, 5:] <= r[:, 4:5] + 1e-6)  # class scores are conf * p(class)
+    path = tmp_path / "m.onnx"
+    torch.onnx.export(w, x, str(path), input_names=["image"], output_names=["detections"], opset_version=17,
+                      dynamo=False)
+    out = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"image": x.numpy()})[0]
+    assert np.abs(out - rows).max() < 1e-3
+
+
+def test_ciou_and_the_loss():
+    from training.infrared.config import IRConfig
+    from training.infrared.loss import IRLoss, ciou
+    from training.infrared.model import IRYolo
+
+    a = torch.tensor([[10.0, 10.0, 4.0, 6.0]])
+    assert float(ciou(a, a)) == pytest.approx(1.0, abs=1e-6)
+    far = torch.tensor([[30.0, 10.0, 4.0, 6.0]])
+    assert float(ciou(a, far)) < 0  # disjoint: IoU 0 minus the centre-distance penalty
+    cfg = IRConfig()
+    torch.manual_seed(1)
+    m = IRYolo(cfg)
+    loss_fn = IRLoss(cfg)
+    x = torch.rand(2, 1, 96, 128)
+    t = torch.tensor([[0, 0, 50.0, 45.0, 30.0, 70.0], [1, 1, 80.0, 50.0, 60.0, 40.0]])
+    got = loss_fn.assign(t, 0, (12, 16))
+    assert got is not None and len(got[0]) >= 3  # the centre cell and two neighbours at least
+    loss, parts = loss_fn(m(x), t)
+    loss.backward()
+    assert np.isfinite(float(loss)) and all(np.isfinite(parts))
+    # dynamic weights: alpha = N_neg / N, beta = N_pos / N, smoothed
+    f = IRLoss(cfg)
+    a1, b1 = f._dynamic(10, 990)
+    assert a1 == pytest.approx(0.99) and b1 == pytest.approx(0.01)
+    a2, b2 = f._dynamic(110, 890)
+    assert b1 < b2 < 0.11 and a2 + b2 == pytest.approx(1.0)
+
+
+def test_a_few_steps_reduce_the_loss():
+    from training.infrared.config import IRConfig
+    from training.infrared.loss import IRLoss
+    from training.infrared.model import IRYolo
+
+    torch.manual_seed(2)
+    cfg = IRConfig()
+    m = IRYolo(cfg).train()
+    opt = torch.optim.AdamW(m.parameters(), lr=3e-3)
+    loss_fn = IRLoss(cfg)
+    x = torch.full((2, 1, 96, 128), 0.3)
+    x[0, :, 20:80, 30:50] = 0.7  # a warm person-shaped blob
+    x[1, :, 30:80, 60:110] = 0.9
+    t = torch.tensor([[0, 0, 40.0, 50.0, 20.0, 60.0], [1, 1, 85.0, 55.0, 50.0, 50.0]])
+    losses = []
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # on a loaded 2-core machine two threads spin against each other
+    try:
+        for _ in range(15):
+            opt.zero_grad()
+            loss, _ = loss_fn(m(x), t)
+            loss.backward()
+            opt.step()
+            losses.append(float(loss))
+    finally:
+        torch.set_num_threads(threads)
+    assert min(losses[-3:]) < 0.8 * losses[0], losses
