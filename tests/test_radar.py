@@ -172,3 +172,22 @@ def test_cluster_distance_is_the_nearest_point_in_the_horizontal_plane():
     assert d == pytest.approx(4.0) and np.allclose(q, [7.0, 0.0])
     with pytest.raises(BadInput):
         radar_origin({"infrared": np.eye(4)})
+
+
+def test_truth_distance_and_random_layouts():
+    from sim.obstacles import Obstacle, random_obstacles
+    from sim.safety_world import polygon_distance
+
+    sq = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    assert polygon_distance(np.array([3.0, 0.0]), sq) == pytest.approx(2.0)
+    assert polygon_distance(np.array([2.0, 2.0]), sq) == pytest.approx(np.sqrt(2.0))
+    assert polygon_distance(np.array([0.2, 0.1]), sq) == 0.0
+    person = Obstacle("person", (8.0, 0.0, 0.0))
+    assert polygon_distance(np.array([3.0, 0.0]), person.footprint()) == pytest.approx(5.0 - 0.24, abs=1e-3)
+    rng = np.random.default_rng(0)
+    obs = random_obstacles(rng, 4)
+    assert len(obs) == 4
+    for i, a in enumerate(obs):
+        assert np.all(np.abs(a.footprint()[:, 1]) <= 4.5 - 1.0 + 1e-9)
+        for b in obs[i + 1:]:
+            assert np.hypot(a.position[0] - b.position[0], a.position[1] - b.position[1]) >= 2.5
