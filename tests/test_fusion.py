@@ -1,8 +1,8 @@
 """Camera-LiDAR fusion (perception.fusion) on simulated captures with unseen seeds.
 
-The shipped detector model is not in perception/models/ yet (issue 5), so the accuracy tests
-take the arch boxes from the simulator's truth (TRUTH BOXES, a test-only fallback); the
-detector path itself is exercised with a stand-in detector object.
+Most accuracy tests take the arch boxes from the simulator's truth (TRUTH BOXES, a test-only
+fallback written before the shipped detector was committed, and a check of fusion apart from
+the detector); ``test_frontal_with_the_shipped_detector`` runs the production path.
 """
 
 from __future__ import annotations
@@ -64,6 +64,8 @@ def _scores(cs, results):
     for scan, r in zip(cs.scans, results, strict=True):
         pw = scan.points_world()
         rock = np.isin(scan.material, [Material.ROCK, Material.SHOTCRETE])
+        if r.projection is None:  # fewer than two arches detected: nothing found, nothing claimed
+            continue
         seen = np.zeros(len(pw), bool)
         seen[r.projection.index] = True
         for b in r.bays:
@@ -232,3 +234,23 @@ def test_voxel_merge_and_overlap_precision():
     assert overlap_precision(found, truth) == pytest.approx((2 / 3, 2 / 3))
     with pytest.raises(BadInput):
         overlap_precision(found, truth[:3])
+
+
+def test_frontal_with_the_shipped_detector(scenes, boom):
+    """The production path: boxes from the shipped int8 detector, not the truth."""
+    from perception.detection import ArchDetector
+
+    cs, _ = scenes["frontal"]
+    det = ArchDetector()
+    calib = _calib(cs)
+    results = [perceive_capture(s.points, i.image, calib, detector=det, frame="base_link",
+                                T_frame_lidar=boom.T_base_frame(q, "lidar"))
+               for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+    overlap, precision = _scores(cs, results)
+    assert overlap >= TOL["fusion_frontal_overlap"] and precision >= TOL["fusion_frontal_precision"]
+    areas, _ = merge_captures(results)
+    arch_x = np.array([a["x"] for a in cs.truth["arches"]])
+    assert len(areas) == 2
+    for a in areas:
+        for x in a.arch_x:
+            assert np.min(np.abs(arch_x - x)) <= TOL["fusion_arch_plane_m"]
