@@ -30,6 +30,8 @@ TOL.update({  # sim (issue 3)
     "sim_mesh_chord_m": 1e-3,  # flat triangles inside curved arcs: grid^2 / (8 r) at 0.1 m, r > 1.25 m
     "sim_profile_m": 1e-9,
 })
+TOL["onnx_vs_torch"] = 1e-4
+TOL["calib_rotation_few_views_deg"] = 0.4  # 12 board views with 3 cm LiDAR noise (20+ meet 0.2)
 TOL.update({  # relocalization (issue 10)
     "reloc_refined_m": 0.05,
     "reloc_refined_deg": 0.5,
