@@ -116,6 +116,7 @@ def test_corners_found_and_accurate():
     assert err.max() < 0.5
 
 
+@pytest.mark.slow  # renders 12 boards (10 to 25 s)
 def test_intrinsics_recovered(intrinsics):
     r = intrinsics
     assert len(r.used) >= 11

@@ -33,6 +33,7 @@ def _write_capture(folder, n=12):
     (folder / "calib.yaml").write_text(Calibration(TRUE_CAM, nominal).to_yaml())
 
 
+@pytest.mark.slow  # about 15 s alone, over 20 s on a loaded machine
 def test_calibrate_cli_recovers_the_mount(tmp_path):
     _write_capture(tmp_path / "cap")
     out = tmp_path / "calib.yaml"
