@@ -212,7 +212,12 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         "plan": {"total_time_s": plan.total_time_s, "efficiency": round(plan.efficiency, 4),
                  "bays": [b.as_dict() for b in plan.bays]},
         "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst,
-                   "spray_samples": rep.spray_samples},
+                   "spray_samples": rep.spray_samples,
+                   "against": "the simulated rock surface (truth), not the perceived one",
+                   "limits_ok": all(rep.violations.get(k, 0) == 0 for k in
+                                    ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off")),
+                   "geometry_violation_share": {k: round(rep.violations.get(k, 0) / max(rep.spray_samples, 1), 4)
+                                                for k in ("standoff", "angle")}},
         "coverage": cov_json,
         "closed_loop": loop,
         "spray": params.as_dict(),

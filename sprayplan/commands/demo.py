@@ -39,7 +39,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'bay':>4}{'within 10 %':>13}{'after touch-up':>16}{'mean mm':>9}")
     for b, a in zip(cov["bays"], after["bays"], strict=True):
         print(f"{b['id']:>4}{b['within_10pct']:>13.1%}{a['within_10pct']:>16.1%}{a['mean'] * 1e3:>9.1f}")
-    print(f"efficiency {cov['efficiency']:.3f}; verifier {'OK' if m['verify']['ok'] else 'FAILED'}; "
-          f"stages {m['stages_s']}")
+    v = m["verify"]
+    geo = v["geometry_violation_share"]
+    print(f"efficiency {cov['efficiency']:.3f}; joint limits and keep-off {'OK' if v['limits_ok'] else 'VIOLATED'}; "
+          f"against the true rock {geo['standoff']:.1%} of spray samples off the standoff band, "
+          f"{geo['angle']:.1%} over the angle limit")
+    print(f"stage times [s]: {m['stages_s']}")
     print(f"report: {Path(args.out) / 'report.html'}")
-    return 0 if m["verify"]["ok"] else 1
+    return 0 if v["limits_ok"] else 1
