@@ -1,0 +1,92 @@
+"""The deposition model and coverage statistics."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.coverage import deposit
+from tests.conftest import REPO
+
+
+def _plane(n=61, half=0.6):
+    g = np.linspace(-half, half, n)
+    X, Y = np.meshgrid(g, g)
+    P = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size)]
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    return P, N, (g[1] - g[0]) ** 2
+
+
+def test_stationary_nozzle_matches_the_gaussian():
+    P, N, a = _plane()
+    O = np.array([[0.0, 0.0, 1.5]])
+    A = np.array([[0.0, 0.0, -1.0]])
+    t = deposit(P, N, O, A, dt=1.0, flow_rate_m3_s=0.003, rebound=0.1, sigma_ref=0.15, standoff=1.5)
+    peak = (1 - 0.1) * 0.003 / (2 * math.pi * 0.15**2)
+    assert t.max() == pytest.approx(peak, rel=1e-9)
+    # the deposited volume is the delivered volume (the footprint lies inside the plane patch)
+    assert (t * a).sum() == pytest.approx((1 - 0.1) * 0.003, rel=0.02)
+    # about one sigma off the axis: exp(-r^2 / 2 sigma^2) of the peak, times cos theta
+    k = np.argmin(np.linalg.norm(P - [0.15, 0, 0], axis=1))
+    r = float(np.linalg.norm(P[k]))
+    cos_t = 1.5 / math.hypot(1.5, r)
+    assert t[k] == pytest.approx(peak * math.exp(-r * r / (2 * 0.15**2)) * cos_t, rel=1e-6)
+
+
+def test_footprint_grows_with_distance_and_behind_is_dry():
+    P, N, _ = _plane()
+    A = np.array([[0.0, 0.0, -1.0]])
+    near = deposit(P, N, np.array([[0, 0, 1.5]]), A, 1.0, 0.003, 0.1, 0.15, 1.5)
+    far = deposit(P, N, np.array([[0, 0, 3.0]]), A, 1.0, 0.003, 0.1, 0.15, 1.5)
+    assert far.max() == pytest.approx(near.max() / 4, rel=1e-6)  # sigma doubles
+    away = deposit(P, N, np.array([[0, 0, 1.5]]), -A, 1.0, 0.003, 0.1, 0.15, 1.5)
+    assert away.max() == 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.booleans(), min_size=20, max_size=20))
+def test_more_passes_never_lower_coverage(keep):
+    P, N, _ = _plane(31)
+    rng = np.random.default_rng(3)
+    O = np.c_[rng.uniform(-0.4, 0.4, (20, 2)), np.full(20, 1.5)]
+    A = np.tile([0.0, 0.0, -1.0], (20, 1))
+    full = deposit(P, N, O, A, 0.5, 0.003, 0.1, 0.15, 1.5)
+    keep = np.array(keep)
+    part = deposit(P, N, O[keep], A[keep], 0.5, 0.003, 0.1, 0.15, 1.5) if keep.any() else np.zeros(len(P))
+    assert np.all(part <= full + 1e-15)
+
+
+@pytest.mark.slow
+def test_coverage_cli(tmp_path):
+    from perception.area import areas_to_json
+    from tests.planner_data import synth_bay
+
+    bay = synth_bay(11.075, 11.925)
+    areas = tmp_path / "areas.json"
+    areas.write_text(json.dumps(areas_to_json([bay])))
+    traj = tmp_path / "trajectory.json"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "plan", str(areas), "--out", str(traj),
+                        "--target-thickness", "0.05"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    # the surface: the bay's own points as an ASCII PLY with normals
+    ply = tmp_path / "surface.ply"
+    head = ["ply", "format ascii 1.0", f"element vertex {len(bay.points)}", "property float x", "property float y",
+            "property float z", "property float nx", "property float ny", "property float nz", "end_header"]
+    body = [" ".join(f"{v:.5f}" for v in (*p, *n)) for p, n in zip(bay.points, bay.normals, strict=True)]
+    ply.write_text("\n".join(head + body) + "\n")
+    out = tmp_path / "coverage.json"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "coverage", str(traj), "--surface", str(ply),
+                        "--out", str(out), "--areas", str(areas)], cwd=REPO, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    cov = json.loads(out.read_text())
+    assert set(cov) >= {"target_thickness", "bays", "total_time_s", "efficiency"}
+    b = cov["bays"][0]
+    assert set(b) >= {"id", "area_m2", "mean", "min", "max", "within_10pct", "spray_time_s", "lower_bound_s"}
+    assert b["mean"] == pytest.approx(0.05, rel=0.15)
+    assert out.with_suffix(".ply").is_file()
