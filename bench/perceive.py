@@ -70,10 +70,14 @@ def main() -> None:
         scene = sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=11)
         cs = sim.simulate(scene)
         calib = _calib(cs)
-        k = 2
+        def kw_of(i, cs=cs):
+            return {"detector": detector} if detector else {"boxes": cs.images[i].boxes}
+
+        k = next((i for i in range(len(cs.scans))  # the first capture with a bay: every stage runs
+                  if perceive_capture(cs.scans[i].points, cs.images[i].image, calib, **kw_of(i)).bays), 0)
         im, pts = cs.images[k], cs.scans[k].points
         T = robot.T_base_frame(cs.joints[k], "lidar")
-        kw = {"detector": detector} if detector else {"boxes": im.boxes}
+        kw = kw_of(k)
         print(f"\n{name} scene, capture {k}: {len(pts)} points, median of {RUNS} runs [ms]")
         rows = {}
         for vname, cfg in variants.items():
@@ -85,8 +89,9 @@ def main() -> None:
                 r = perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
                 tot.append(time.perf_counter() - t0)
                 stages.append(r.times)
-            rows[vname] = (np.median(tot) * 1e3, {s: np.median([t[s] for t in stages]) * 1e3 for s in stages[0]})
-        names = list(next(iter(rows.values()))[1])
+            keys = dict.fromkeys(n for t in stages for n in t)
+            rows[vname] = (np.median(tot) * 1e3, {n: np.median([t.get(n, 0.0) for t in stages]) * 1e3 for n in keys})
+        names = list(dict.fromkeys(n for _, st in rows.values() for n in st))
         print(f"{'variant':24s} {'total':>7s} " + " ".join(f"{s:>9s}" for s in names))
         for vname, (tot, st) in rows.items():
             print(f"{vname:24s} {tot:7.1f} " + " ".join(f"{st.get(s, 0):9.2f}" for s in names))
