@@ -26,7 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, default=1, help="frames to simulate with --simulate (1)")
     p.add_argument("--model", type=Path, default=None, help="infrared ONNX model (default: the shipped one)")
     p.add_argument("--no-detector", action="store_true", help="radar only: every obstacle is class 'obstacle'")
-    p.add_argument("--score", type=float, default=0.3, help="lowest detector score kept (0.3)")
+    p.add_argument("--score", type=float, default=0.4, help="lowest detector score kept (0.4)")
     p.add_argument("--roadway-width", type=float, default=None,
                    help="roadway width [m] (default: safety.json roadway.width, else 9.0)")
     p.set_defaults(run=run)

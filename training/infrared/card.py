@@ -22,6 +22,12 @@ def card_text(m: dict) -> str:
         "Loss: lambda_coord (CIoU + alpha Smooth-L1) with alpha = "
         f"{c['smooth_l1']}, focal confidence loss (gamma {c['gamma']}) with dynamic positive/negative weights "
         f"(sliding average {c['ema']}), class BCE.",
+        "Schedule: " + "; then ".join(
+            f"{h['epochs']} epochs ({h['full_epochs']} on full frames) at peak lr {h['lr']}, negative weight "
+            + ("beta = N_pos / N (the seed's)" if not h.get("neg_floor") else f"max(N_pos / N, {h['neg_floor']})")
+            for h in m.get("schedule", [])) + ". The seed's beta alone left the background at confidences of "
+        "0.3-0.5 (thousands of false boxes above 0.3 on the test set although the ranking, hence AP, was good); "
+        "the fine-tuning floors beta at 0.25 (RetinaNet's alpha) to calibrate the confidence.",
         "",
         "## Data",
         f"Simulated infrared frames (sim/sensors/infrared.py) after the fast hybrid denoising: {m['train_images']} "

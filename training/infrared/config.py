@@ -25,7 +25,9 @@ class IRConfig:
         se_ratio: SE reduction ratio r.
         box_gain, obj_gain, cls_gain: loss weights (lambda_coord is box_gain); smooth_l1:
             alpha of the Smooth-L1 term; gamma: focal exponent; ema: sliding average of the
-            positive / negative counts of the dynamic weights.
+            positive / negative counts of the dynamic weights; neg_floor: least negative weight
+            beta (0: the seed's beta = N_pos / N alone, which on simulated frames left the
+            background at confidences of 0.3-0.5; 0.25 is RetinaNet's alpha).
 
     """
 
@@ -43,6 +45,7 @@ class IRConfig:
     smooth_l1: float = 0.5
     gamma: float = 2.0
     ema: float = 0.9
+    neg_floor: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "input_size", tuple(int(v) for v in self.input_size))

@@ -7,7 +7,8 @@ alpha = N_neg / (N_pos + N_neg), beta = N_pos / (N_pos + N_neg), the counts a sl
 over batches; the target C_hat is the IoU of the positive's box (YOLOv5's IoU-aware
 objectness), 0 elsewhere. Classes: BCE on the positives. Positives are assigned YOLOv5's way:
 anchors within a 4x aspect ratio of the box, the box centre's cell and its two nearest
-neighbours.
+neighbours. ``IRConfig.neg_floor`` > 0 keeps beta from falling below it (a deviation from the seed
+that the shipped model's fine-tuning used; see its model card).
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ class IRLoss:
         self.n_pos = pos if self.n_pos is None else m * self.n_pos + (1 - m) * pos
         self.n_neg = neg if self.n_neg is None else m * self.n_neg + (1 - m) * neg
         total = self.n_pos + self.n_neg
-        return self.n_neg / total, self.n_pos / total
+        return self.n_neg / total, max(self.n_pos / total, self.cfg.neg_floor)
 
     def assign(self, targets, k: int, shape):
         """Positive (image, anchor, gy, gx) indices, target xywh in grid units and classes at scale k."""

@@ -112,8 +112,8 @@ def evaluate(model_path: Path, images, boxes, classes, threads: int = 1) -> dict
         dets[str(i)] = [(d.box, d.score, d.class_id) for d in det.detect(img)]
         truth[str(i)] = [(b, int(c)) for b, c in zip(boxes[i], classes[i], strict=True)]
     m, per = mean_average_precision(dets, truth, 0.5)
-    # latency at the operating threshold (0.3, the command's default), after warm-up
-    run = InfraredDetector(model_path, score_threshold=0.3, threads=threads)
+    # latency at the operating threshold (the detector's default), after warm-up
+    run = InfraredDetector(model_path, threads=threads)
     times, cpu = [], []
     for img in list(images[:40]) * 2:
         t, c = time.perf_counter(), time.process_time()
@@ -146,6 +146,9 @@ def main(argv=None) -> int:
                     help="torch threads (1: on a loaded 2-core machine 2 threads spin and run 10x slower)")
     ap.add_argument("--eval-threads", type=int, default=1, help="onnxruntime threads of the evaluation")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--init", type=Path, default=None, help="start from these weights (.pt) to fine-tune")
+    ap.add_argument("--lr", type=float, default=3e-3, help="peak learning rate of the one-cycle schedule")
+    ap.add_argument("--neg-floor", type=float, default=None, help="IRConfig.neg_floor for this run")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     run = args.data / "runs" / "ir_yolo_se"
@@ -166,9 +169,25 @@ def main(argv=None) -> int:
     log(f"{len(images)} training images, {sum(len(b) for b in boxes)} boxes")
     cfg = IRConfig()
     model = IRYolo(cfg)
+    history = []
+    if args.init is not None:
+        state = torch.load(args.init, map_location="cpu")
+        cfg = IRConfig.from_json(state["config"])
+        model = IRYolo(cfg)
+        model.load_state_dict(state["weights"])
+        history = state.get("history", [])
+        log(f"fine-tuning {args.init} (after {history})")
+    if args.neg_floor is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, neg_floor=args.neg_floor)
+        model.cfg = cfg
     log(f"{sum(p.numel() for p in model.parameters())} parameters")
-    train(model, images, boxes, classes, args.epochs, args.full_epochs, seed=args.seed, log=log)
-    torch.save({"config": cfg.to_json(), "weights": model.state_dict()}, run / "ir_yolo_se.pt")
+    train(model, images, boxes, classes, args.epochs, args.full_epochs, lr=args.lr, seed=args.seed + len(history),
+          log=log)
+    history = [*history, {"epochs": args.epochs, "full_epochs": args.full_epochs, "lr": args.lr,
+                          "neg_floor": cfg.neg_floor}]
+    torch.save({"config": cfg.to_json(), "weights": model.state_dict(), "history": history}, run / "ir_yolo_se.pt")
     args.out.mkdir(parents=True, exist_ok=True)
     onnx_path = args.out / "ir_yolo_se.onnx"
     w, h = cfg.input_size
@@ -178,7 +197,8 @@ def main(argv=None) -> int:
     ti, tb, tc = load_ir_set(test_path)
     metrics = {"test": evaluate(onnx_path, ti, tb, tc, args.eval_threads),
                "train_subset": evaluate(onnx_path, images[:100], boxes[:100], classes[:100], args.eval_threads),
-               "config": json.loads(cfg.to_json()), "epochs": args.epochs, "full_epochs": args.full_epochs,
+               "config": json.loads(cfg.to_json()), "schedule": history,
+               "epochs": sum(h["epochs"] for h in history), "full_epochs": sum(h["full_epochs"] for h in history),
                "train_images": len(images), "parameters": sum(p.numel() for p in model.parameters()),
                "train_time_s": round(time.time() - t_start),
                "sha256": hashlib.sha256(onnx_path.read_bytes()).hexdigest()}
