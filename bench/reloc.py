@@ -4,7 +4,8 @@
 ``sim.long_tunnel`` (scans every metre along the centre line, 0.1 m voxels), a held-out drive
 of ``--scans`` poses (pose seed 900, noise seeds 900000 + k: never training seeds), each scan
 relocalised by Scan Context retrieval alone, retrieval + ICP (the fallback), the shipped
-regressor alone and regressor + ICP. Errors in the map's xy plane and in yaw; "wrong
+regressor alone, regressor + ICP, and ``relocalize`` as the command runs it (regressor + ICP,
+then retrieval + ICP when that is not localised). Errors in the map's xy plane and in yaw; "wrong
 confident" counts localised poses more than 0.5 m off. Times are medians per scan in this
 process (2 onnxruntime threads): wall ms and CPU ms (all threads; on a shared machine the wall
 time carries the other processes' load, the CPU time does not). Real: scans cut (``cut_scan``,
@@ -40,12 +41,13 @@ def summary(rows: list[dict]) -> dict:
     """Medians, share within 0.5 m, localised share, wrong confident count, median time."""
     e = np.array([r["err_m"] for r in rows])
     y = np.array([r["err_deg"] for r in rows])
+    decides = "localised" in rows[0]  # retrieval and regressor alone give a pose, not a decision
     loc = np.array([r.get("localised", True) for r in rows])
     return {"scans": len(rows), "median_m": float(np.median(e)), "median_deg": float(np.median(y)),
-            "within_0.5m": float((e <= 0.5).mean()), "localised": float(loc.mean()),
-            "median_m_localised": float(np.median(e[loc])) if loc.any() else None,
-            "median_deg_localised": float(np.median(y[loc])) if loc.any() else None,
-            "wrong_confident": int((loc & (e > 0.5)).sum()),
+            "within_0.5m": float((e <= 0.5).mean()), "localised": float(loc.mean()) if decides else None,
+            "median_m_localised": float(np.median(e[loc])) if decides and loc.any() else None,
+            "median_deg_localised": float(np.median(y[loc])) if decides and loc.any() else None,
+            "wrong_confident": int((loc & (e > 0.5)).sum()) if decides else None,
             "median_ms": float(np.median([r["ms"] for r in rows])),
             "median_cpu_ms": float(np.median([r["cpu_ms"] for r in rows]))}
 
@@ -69,7 +71,7 @@ def run_sim(n: int, log=print) -> dict:
     model = find_model(rmap)
     reg = PoseRegressor(model) if model else None
     poses = drive_poses(tunnel.config, n, seed=900)
-    res = {"retrieval": [], "retrieval+icp": [], "regressor": [], "regressor+icp": []}
+    res = {"retrieval": [], "retrieval+icp": [], "regressor": [], "regressor+icp": [], "relocalize": []}
     for k, truth in enumerate(poses):
         sc = tunnel.scan_at(truth, seed=900_000 + k)
         q, ms = timed(lambda sc=sc: rmap.index.query(sc.points, k=1)[0][0])
@@ -88,6 +90,9 @@ def run_sim(n: int, log=print) -> dict:
             res["regressor+icp"].append(dict(zip(("err_m", "err_deg"), errors([r.x, r.y, r.z, r.yaw], truth),
                                                  strict=True), ms=ms + ms_reg, cpu_ms=CPU_MS[-1] + cpu_reg,
                                             localised=r.localised))
+            r, ms = timed(lambda sc=sc: relocalize(sc.points, rmap, reg, intensity=sc.intensity))
+            res["relocalize"].append(dict(zip(("err_m", "err_deg"), errors([r.x, r.y, r.z, r.yaw], truth),
+                                              strict=True), ms=ms, cpu_ms=CPU_MS[-1], localised=r.localised))
         log(f"sim scan {k + 1}/{n}")
     return {"map_points": len(P), "model": None if model is None else model.name,
             "methods": {m: summary(v) for m, v in res.items() if v}}
@@ -117,8 +122,10 @@ def table(title: str, methods: dict) -> str:
     lines = [title, head]
     for m, s in methods.items():
         lm = "-" if s["median_m_localised"] is None else f"{s['median_m_localised']:.3f}"
+        loc = "-" if s["localised"] is None else f"{s['localised']:.0%}"
+        wc = "-" if s["wrong_confident"] is None else str(s["wrong_confident"])
         lines.append(f"{m:15s} {s['median_m']:9.3f} {s['median_deg']:10.2f} {s['within_0.5m']:8.0%} "
-                     f"{s['localised']:9.0%} {lm:>10s} {s['wrong_confident']:10d} {s['median_ms']:8.1f} "
+                     f"{loc:>9s} {lm:>10s} {wc:>10s} {s['median_ms']:8.1f} "
                      f"{s['median_cpu_ms']:7.1f}")
     return "\n".join(lines)
 

@@ -191,3 +191,24 @@ def test_cli_relocalize_writes_pose_json_and_says_it_falls_back(short, tmp_path,
     (tmp_path / "bad.pcd").write_text("not a pcd")
     assert main(["relocalize", str(tmp_path / "bad.pcd"), "--map", str(tmp_path / "map.pcd"),
                  "--out", str(out)]) == 2
+
+
+def test_shipped_model_matches_its_card_and_its_map():
+    import hashlib
+
+    from perception.reloc import PoseRegressor, find_model
+    from perception.reloc.regressor import MODELS
+
+    meta = json.loads((MODELS / "reloc_long_tunnel.json").read_text())
+    onnx = MODELS / "reloc_long_tunnel.onnx"
+    assert hashlib.sha256(onnx.read_bytes()).hexdigest() == meta["sha256"]
+    assert onnx.stat().st_size < 8 * 2**20 and (MODELS / "reloc_long_tunnel.md").is_file()
+    tunnel = LongTunnel()
+    P, I = tunnel.build_map()  # the simulator must still make the map the model was trained on
+    rmap = RelocMap(P, I)
+    assert meta["map_sha256"] == rmap.sha256
+    assert find_model(rmap) == onnx and find_model(RelocMap(P[1:])) is None
+    reg = PoseRegressor(onnx)
+    truth = drive_poses(tunnel.config, 1, seed=901)[0]
+    pose = reg.predict(tunnel.scan_at(truth, seed=901).points)
+    assert pose.shape == (4,) and 0 <= pose[0] <= tunnel.config.length and abs(pose[3]) < 0.5

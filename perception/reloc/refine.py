@@ -29,7 +29,8 @@ class RefineConfig:
     voxel: scan downsampling; max_range: scan points farther are dropped; axial_offsets: the
     hypotheses along the axis from each prior; icp_hypotheses: how many are refined; inlier: a
     scan point within it of the map counts for the fitness; min_confidence: localised at or above;
-    ambiguity: a runner-up farther than this from the best and within ``ambiguity_margin`` of
+    (0.7: right poses on the held-out drive and the mine map score 0.78-0.89, the wrong ones
+    seen there up to 0.55); ambiguity: a runner-up farther than this from the best and within ``ambiguity_margin`` of
     its fitness makes the result ambiguous.
     """
 
@@ -38,7 +39,7 @@ class RefineConfig:
     axial_offsets: tuple = (0.0, -1.0, 1.0, -2.0, 2.0)
     icp_hypotheses: int = 2
     inlier: float = 0.2
-    min_confidence: float = 0.5
+    min_confidence: float = 0.7
     ambiguity: float = 1.0
     ambiguity_margin: float = 0.05
 

@@ -16,12 +16,24 @@ def relocalize(points: np.ndarray, reloc_map, regressor=None, intensity: np.ndar
 
     With a ``PoseRegressor`` its pose is the prior (method "regressor+icp"); without one the
     ``retrieval_k`` best Scan Context candidates are, each with the axial offsets of ``config``
-    (method "retrieval+icp"). Either way the answer says whether it is localised.
+    (method "retrieval+icp"). When the regressor's refined pose is not localised, retrieval + ICP
+    is tried too and taken if it is (method "retrieval+icp (regressor prior rejected: ...)").
+    Either way the answer says whether it is localised.
     """
     config = config or RefineConfig()
     if regressor is not None:
         prior = regressor.predict(points, intensity)
-        return refine_pose(points, reloc_map, [prior], "regressor+icp", config)
+        first = refine_pose(points, reloc_map, [prior], "regressor+icp", config)
+        if first.localised:
+            return first
+        second = _retrieval(points, reloc_map, config, retrieval_k)
+        if not second.localised:
+            return first
+        return RelocPose(**{**second.__dict__, "method": f"retrieval+icp (regressor prior rejected: {first.reason})"})
+    return _retrieval(points, reloc_map, config, retrieval_k)
+
+
+def _retrieval(points, reloc_map, config: RefineConfig, retrieval_k: int) -> RelocPose:
     priors = [p for p, _ in reloc_map.index.query(points, k=retrieval_k)]
     cfg = RefineConfig(**{**config.__dict__, "icp_hypotheses": max(config.icp_hypotheses, retrieval_k)})
     return refine_pose(points, reloc_map, priors, "retrieval+icp", cfg)

@@ -17,8 +17,10 @@ MODELS = Path(__file__).resolve().parents[2] / "perception" / "models"
 
 def _row(name: str, s: dict) -> str:
     lm = "-" if s.get("median_m_localised") is None else f"{s['median_m_localised']:.3f}"
-    return (f"| {name} | {s['median_m']:.3f} | {s['median_deg']:.2f} | {s['within_0.5m']:.0%} | {s['localised']:.0%} "
-            f"| {lm} | {s['wrong_confident']} | {s['median_ms']:.1f} | {s['median_cpu_ms']:.1f} |")
+    loc = "-" if s["localised"] is None else f"{s['localised']:.0%}"
+    wc = "-" if s["wrong_confident"] is None else s["wrong_confident"]
+    return (f"| {name} | {s['median_m']:.3f} | {s['median_deg']:.2f} | {s['within_0.5m']:.0%} | {loc} "
+            f"| {lm} | {wc} | {s['median_ms']:.1f} | {s['median_cpu_ms']:.1f} |")
 
 
 def card_text(meta: dict, bench: dict | None) -> str:
@@ -62,6 +64,18 @@ def card_text(meta: dict, bench: dict | None) -> str:
         lines += [_row(m, s) for m, s in sim["methods"].items()]
         lines += ["", "Wall times on a shared 2-core machine carry other processes' load; CPU ms is the process's",
                   "CPU time (all threads) per scan."]
+        reg, ref = sim["methods"].get("regressor"), sim["methods"].get("regressor+icp")
+        if reg and ref:
+            ok = reg["median_m"] <= 1.0 and reg["median_deg"] <= 2.0
+            lines += ["", "## Targets (issue 10)",
+                      f"- Regressor alone, median <= 1.0 m and 2 deg: **{'met' if ok else 'not met'}** "
+                      f"({reg['median_m']:.2f} m, {reg['median_deg']:.2f} deg)" + ("" if ok else
+                      f": this model is undertrained ({t['steps']} steps in a {t['minutes']} min budget on a "
+                      "shared CPU); the loss was still falling."),
+                      f"- Regressor + ICP within 0.5 m for >= 95 %: {ref['within_0.5m']:.0%}; wrong confident "
+                      f"poses: {ref['wrong_confident']} (failures are reported as not localised).",
+                      f"- Regressor <= 20 ms: {reg['median_cpu_ms']:.1f} CPU ms; with refinement <= 100 ms: "
+                      f"{ref['median_cpu_ms']:.1f} CPU ms."]
     return "\n".join(lines) + "\n"
 
 
