@@ -33,8 +33,10 @@ def card_text(m: dict) -> str:
         f"Simulated infrared frames (sim/sensors/infrared.py) after the fast hybrid denoising: {m['train_images']} "
         "training images of random tunnels, obstacles, carrier poses, air temperature, mist and noise std 5-20 "
         "(training/infrared/data.py, seed 1); test set of unseen seeds (seed 77).",
-        f"Trained {m['epochs']} epochs ({m['full_epochs']} on full frames, the rest on 256 x 192 crops) in "
-        f"{m['train_time_s']} s on 2 CPU threads.",
+        f"Trained {m['epochs']} epochs in all ({m['full_epochs']} on full frames, the rest on 256 x 192 crops) "
+        f"on one CPU thread; the last run took {m['train_time_s']} s. Reproduce: `python -m training.infrared.train "
+        "--epochs 36 --full-epochs 4`, then `--init training/data/runs/ir_yolo_se/ir_yolo_se.pt --neg-floor 0.25` "
+        "with the epochs and learning rates of the schedule above.",
         "",
         "## Results (test set)",
         f"- mAP@0.5 (VOC all-point): **{t['map50']:.3f}**; AP@0.5 per class: {ap}; boxes: {pos}; "
