@@ -63,8 +63,13 @@ class Coverage:
 
     @property
     def efficiency(self) -> float:
-        """Sum of the bays' lower bounds over the total trajectory time."""
-        return sum(b.lower_bound_s for b in self.bays) / max(self.total_time_s, 1e-9)
+        """Sum of the sprayed bays' lower bounds over the total trajectory time.
+
+        A bay the trajectory never sprays (no spray time aimed into it) adds no lower bound:
+        counting it would credit time the job did not spend.
+        """
+        lb = sum(b.lower_bound_s for b in self.bays if b.spray_time_s > 0)
+        return lb / max(self.total_time_s, 1e-9)
 
     def to_json(self) -> dict:
         """The coverage.json object of ARCHITECTURE.md."""

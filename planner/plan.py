@@ -296,11 +296,18 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 hi = 0.5 * (o[0] + ax[1])
         passes = (raster(area.id, surf, ax, params, (lo, hi)) if raster is raster_passes
                   else raster(area.id, surf, ax, params))
+        if raster is raster_passes and params.embed_arches:
+            # Full-length first-layer lines, used instead when an embed pass cannot be sprayed
+            # (its strip along the arch would otherwise stay bare).
+            full = [p for p in raster(area.id, surf, ax, params.replace(embed_arches=False), (lo, hi))
+                    if p.kind == "line" and p.layer == 0]
+            passes = passes + [SprayPass(p.area_id, "fallback", p.layer, p.surface, p.normals, p.speed, p.s)
+                               for p in full]
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
         # so that neighbouring bays tile the lining.
         area_m2 = surf.profile_length * (hi - lo)
         plans.append((area, surf, ax, passes, area_m2))
-    total_passes = sum(len(p[3]) for p in plans)
+    total_passes = sum(sum(1 for q in p[3] if q.kind != 'fallback') for p in plans)
 
     all_points = (np.concatenate([a.points for a in areas]) if keep_off_points is None
                   else np.asarray(keep_off_points, float))
@@ -326,7 +333,20 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         first_seg = len(segments)
         safe = _safe_pose(ik, surf, _ax)
         skipped_pts, skipped_nrm = [], []
-        for sp in passes:
+        embed_ok = True
+        use = [p for p in passes if p.kind != "fallback"]
+        fallback = [p for p in passes if p.kind == "fallback"]
+        queue = list(use)
+        while queue:
+            sp = queue.pop(0)
+            if sp.kind == "line" and sp.layer == 0 and not embed_ok and fallback:
+                # an embed pass failed: the first layer's lines run full length instead
+                queue = [p for p in queue if not (p.kind == "line" and p.layer == 0)]
+                sp = SprayPass(fallback[0].area_id, "line", 0, fallback[0].surface, fallback[0].normals,
+                               fallback[0].speed, fallback[0].s)
+                queue = [SprayPass(f.area_id, "line", 0, f.surface, f.normals, f.speed, f.s)
+                         for f in fallback[1:]] + queue
+                fallback = []
             best = None
             base_tilts = [0.8 * math.radians(params.max_angle_deg)] if sp.kind == "embed" else tilts
             for tilt in base_tilts:
@@ -347,6 +367,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 mask[s0:s1] = True
                 speed = speeds[sp.layer] if sp.kind == "line" else params.embed_speed
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
+                if seg.speed < 0.5 * speed:
+                    # at under half its speed the pass would lay twice its layer: skip it and say so
+                    mask[s0:s1] = False
+                    limit_skips.append(f"a {sp.kind} pass would need {seg.speed:.3f} m/s of {speed:.3f} "
+                                       "(joint limits); skipped rather than over-sprayed")
+                    continue
                 if seg.speed < speed - 1e-9:
                     slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
                 first_move = not segments
@@ -376,6 +402,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 n_pass += 1
                 if sp.kind != "embed":
                     max_tilt = max(max_tilt, tilt)
+            if sp.kind == "embed" and mask.mean() < 0.8:  # most of an embed pass is lost
+                embed_ok = False
             if not mask.all():
                 miss = ~mask
                 pts = sp.surface[miss]

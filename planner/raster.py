@@ -109,7 +109,9 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                     if len(side) < 2:
                         continue
                     P, N = surf.sample(np.full(len(side), xe), side, radius, 2 * params.sigma_ref)
-                    P, N = _smooth(P, N, step, params.smoothing)
+                    # a long pass along the profile: smooth over a footprint, not 10 cm, so that
+                    # sensor noise does not turn into jerk that would slow the whole pass
+                    P, N = _smooth(P, N, step, max(params.smoothing, params.sigma_ref))
                     out.append(SprayPass(area_id, "embed", 0, P, N, params.embed_speed,
                                          float("nan"), tuple(float(v) for v in lean)))
         offset = spacing / 2 if layer % 2 == 0 else 0.0
