@@ -65,10 +65,11 @@ class Coverage:
     def efficiency(self) -> float:
         """Sum of the sprayed bays' lower bounds over the total trajectory time.
 
-        A bay the trajectory never sprays (no spray time aimed into it) adds no lower bound:
-        counting it would credit time the job did not spend.
+        A bay counts when the spray time aimed into it reaches half its lower bound: a bay the
+        job did not spray (only the overspray of its neighbours reaches it) would otherwise be
+        credited with time the job never spent.
         """
-        lb = sum(b.lower_bound_s for b in self.bays if b.spray_time_s > 0)
+        lb = sum(b.lower_bound_s for b in self.bays if b.spray_time_s >= 0.5 * b.lower_bound_s)
         return lb / max(self.total_time_s, 1e-9)
 
     def to_json(self) -> dict:
