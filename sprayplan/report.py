@@ -47,7 +47,9 @@ def _heatmap(T: np.ndarray, lo: float, hi: float, scale: int = 3) -> np.ndarray:
     u = np.clip((np.nan_to_num(T, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1)
     img = cv2.applyColorMap((u * 255).astype(np.uint8), cv2.COLORMAP_JET)
     img[~np.isfinite(T)] = 200
-    return cv2.resize(img[::-1], (img.shape[1] * scale, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+    # x along the tunnel is short (a bay is 1 m) and the profile long: stretch x to at least 200 px
+    sx = max(scale, int(np.ceil(200 / max(img.shape[1], 1))))
+    return cv2.resize(img[::-1], (img.shape[1] * sx, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
 
 
 def _colorbar(lo: float, hi: float) -> str:
