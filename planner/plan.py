@@ -441,7 +441,11 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))
-    segments.append(ruckig_move(lim, state, (home, zero, zero), -1, "retreat"))
+    try:
+        segments.append(ruckig_move(lim, state, (home, zero, zero), -1, "retreat"))
+    except SprayplanError:
+        # the way home would cross a joint limit: come to rest where the last pass ended
+        segments.append(ruckig_move(lim, state, (np.clip(state[0], ik.lower, ik.upper), zero, zero), -1, "stop"))
     t, q, qd, qdd, spray, _ = sample_segments(segments, params.dt)
     traj = JointTrajectory(robot.joint_names, params.dt, t, q, qd, qdd, spray,
                            {"flow_rate_m3_s": params.flow_rate_m3_s, "rebound": params.rebound,

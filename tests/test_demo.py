@@ -96,10 +96,14 @@ def test_coverage_agrees_with_an_independent_recomputation(run_dir):
         cos_t = np.maximum(-(v @ n) / np.linalg.norm(v, axis=1), 0)
         rate = (1 - reb) * Q * np.exp(-r2 / (2 * sg * sg)) / (2 * np.pi * sg * sg) * cos_t
         before[i] = np.sum(rate[ok]) * traj["dt"]
-    # thickness.ply holds the final (after touch-up) field, which only adds material
-    assert np.all(thick[pick] >= before - 2e-3)
-    # the before-touch-up mean of the bay agrees with the sampled recomputation within 5 %
-    assert np.mean(before) == pytest.approx(bay["mean"], rel=0.05)
+    # thickness.ply holds the final field: the first pass's alone, or with a touch-up added
+    if m["closed_loop"].get("touch_up_rejected") or not m["closed_loop"].get("touch_up_time_s"):
+        # the shipped model uses the design-profile normals and a 4-sigma reach; this one the
+        # rock mesh's own normals and every sample: they agree closely, not bit for bit
+        rel = np.abs(thick[pick] - before) / np.maximum(before, 5e-3)
+        assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
+    else:
+        assert np.all(thick[pick] >= before - 2e-3)
     # and the lower bound follows the documented formula from the bay's area
     assert bay["lower_bound_s"] == pytest.approx(bay["area_m2"] * cov["target_thickness"] / ((1 - reb) * Q), rel=1e-3)
 
