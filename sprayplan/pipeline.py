@@ -200,6 +200,10 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         return measured, out_d, cov2, traj2
 
     measured, loop, cov_after, traj2 = st.run("closed loop", closed_loop)
+
+    interlock = None
+    if getattr(scene, "obstacles", ()):
+        interlock = st.run("safety and interlock", _safety_interlock, scene, capture_dir, out, robot, traj)
     write_thickness_ply(out / "thickness.ply", P, cov_after.thickness)
     cov_json = cov.to_json()
     cov_json["after_touch_up"] = cov_after.to_json()
@@ -227,6 +231,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     }
     if traj2 is not None:
         metrics["closed_loop"]["touch_up_time_s"] = traj2.duration
+    if interlock is not None:
+        metrics["interlock"] = interlock
     write_json_atomic(out / "metrics.json", _finite(metrics))
     from sprayplan.report import write_report
 
@@ -234,6 +240,29 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     metrics["stages_s"] = st.times
     write_json_atomic(out / "metrics.json", _finite(metrics))
     return metrics
+
+
+def _safety_interlock(scene, capture_dir: Path, out: Path, robot, traj) -> dict:
+    """Simulate the safety sensors, perceive people and obstacles, and run the spray interlock.
+
+    Writes ``obstacles.json`` and, when the interlock stops the spray, ``trajectory_interlocked.json``
+    (the plan cut with a jerk-limited stop; it resumes only on command).
+    """
+    from perception.safety import InfraredDetector
+    from perception.safety.detector import default_ir_model_path
+    from planner.interlock import apply_interlock
+    from sim.safety_world import SafetyWorld, write_safety_capture
+    from sprayplan.commands.safety import safety_folder
+    from sprayplan.io import write_json_atomic
+
+    write_safety_capture(SafetyWorld(scene), capture_dir, 1)
+    obstacles, _ = safety_folder(capture_dir, InfraredDetector(default_ir_model_path()))
+    write_json_atomic(out / "obstacles.json", obstacles)
+    people = [o["position"] for o in obstacles["obstacles"] if o.get("class") == "person"]
+    res = apply_interlock(traj, robot, np.asarray(people, float).reshape(-1, 3))
+    if res.stopped:
+        write_json_atomic(out / "trajectory_interlocked.json", res.trajectory.to_json(), compact=True)
+    return {"people_seen": len(people), "obstacles_seen": len(obstacles["obstacles"]), **res.to_dict()}
 
 
 def _perception_quality(areas, truth: dict, T_base_world: np.ndarray) -> dict:

@@ -193,6 +193,9 @@ def build_report(run_dir: str | Path) -> str:
                  + html.escape(json.dumps(metrics.get("perception", {}), indent=1)[:4000]) + "</pre>")
     parts.append("<h2>Closed loop (second scan, measured thickness, touch-up)</h2><pre>"
                  + html.escape(json.dumps(metrics.get("closed_loop", {}), indent=1)) + "</pre>")
+    if "interlock" in metrics:
+        parts.append("<h2>Safety: spray interlock</h2><pre>"
+                     + html.escape(json.dumps(metrics["interlock"], indent=1)) + "</pre>")
     parts.append("<h2>Stage wall times</h2>" + _table([[k, f"{v:.2f}"] for k, v in metrics.get("stages_s", {}).items()],
                                                      ["stage", "s"]))
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>sprayplan report</title>"

@@ -126,3 +126,20 @@ def test_report_loads_in_headless_chromium(run_dir, tmp_path):
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[0] >= 2000
     assert img.std() > 20  # plots drawn, not a blank page
+
+
+@pytest.mark.slow
+def test_demo_with_a_person_stops_the_spray(tmp_path):
+    out = tmp_path / "person"
+    scene = REPO / "sim/scenes/person_at_wall.yaml"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "demo", "--scene", str(scene), "--out", str(out)],
+                       cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    lock = m["interlock"]
+    assert lock["people_seen"] >= 1 and lock["stopped"] and lock["clearance"] < 2.0
+    cut = json.loads((out / "trajectory_interlocked.json").read_text())
+    full = json.loads((out / "trajectory.json").read_text())
+    assert cut["points"][-1]["time_from_start"] < full["points"][-1]["time_from_start"]
+    assert not cut["points"][-1]["spray_on"] and max(abs(v) for v in cut["points"][-1]["velocities"]) < 1e-6
+    assert "spray interlock" in (out / "report.html").read_text()
