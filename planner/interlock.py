@@ -122,26 +122,9 @@ def person_clearance(robot, q: np.ndarray, person: np.ndarray, cfg: InterlockCon
 
 
 def _stop(limits, state, margin: float):
-    from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+    from planner.timing.ruckig_move import ruckig_trajectory
 
-    nq = len(limits.names)
-    otg = Ruckig(nq)
-    inp = InputParameter(nq)
-    inp.control_interface = ControlInterface.Velocity
-    inp.current_position, inp.current_velocity, inp.current_acceleration = (list(map(float, v)) for v in state)
-    inp.target_velocity = [0.0] * nq
-    inp.target_acceleration = [0.0] * nq
-    inp.max_velocity = list(limits.velocity * margin)
-    inp.max_acceleration = list(limits.acceleration * margin)
-    inp.max_jerk = list(limits.jerk * margin)
-    traj = Trajectory(nq)
-    try:
-        result = otg.calculate(inp, traj)
-    except RuntimeError as e:
-        raise SprayplanError(f"Ruckig rejected the interlock stop: {e}") from e
-    if result not in (Result.Working, Result.Finished):
-        raise SprayplanError(f"Ruckig could not time the interlock stop: {result}")
-    return traj
+    return ruckig_trajectory(limits, state, None, "the interlock stop", margin)
 
 
 def _sample(traj, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -105,7 +105,10 @@ def test_resume_only_on_command_returns_onto_the_plan(boom, sweep):
 
 def test_stops_use_state_to_state_ruckig_only():
     import planner.interlock as il
+    import planner.timing.ruckig_move as rm
 
-    src = inspect.getsource(il)
+    src = inspect.getsource(il) + inspect.getsource(rm)
     assert "intermediate_positions" not in src
-    assert "ControlInterface.Velocity" in src
+    # the stop brakes through the shared Ruckig call's velocity interface
+    assert "ruckig_trajectory(limits, state, None" in inspect.getsource(il)
+    assert "ControlInterface.Velocity" in inspect.getsource(rm)

@@ -12,7 +12,7 @@ from kinematics.errors import SprayplanError
 from kinematics.limits import JointLimits
 from planner.timing.segment import Segment
 
-__all__ = ["RuckigMove", "ruckig_move"]
+__all__ = ["RuckigMove", "ruckig_move", "ruckig_trajectory"]
 
 
 class RuckigMove(Segment):
@@ -40,6 +40,38 @@ class RuckigMove(Segment):
         return np.array([e.min for e in ext]), np.array([e.max for e in ext])
 
 
+def ruckig_trajectory(limits: JointLimits, start: tuple, target: tuple | None, what: str,
+                      margin: float = 0.999):
+    """One Ruckig state-to-state calculation; ``target=None`` brakes to rest (velocity interface).
+
+    ``start`` and ``target`` are ``(q, qd, qdd)``; the limits are scaled by ``margin``. Raises
+    ``SprayplanError`` naming ``what`` when Ruckig fails.
+    """
+    from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+
+    nq = len(limits.names)
+    otg = Ruckig(nq)
+    inp = InputParameter(nq)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = (list(map(float, v)) for v in start)
+    if target is None:
+        inp.control_interface = ControlInterface.Velocity
+        inp.target_velocity = [0.0] * nq
+        inp.target_acceleration = [0.0] * nq
+    else:
+        inp.target_position, inp.target_velocity, inp.target_acceleration = (list(map(float, v)) for v in target)
+    inp.max_velocity = list(limits.velocity * margin)
+    inp.max_acceleration = list(limits.acceleration * margin)
+    inp.max_jerk = list(limits.jerk * margin)
+    traj = Trajectory(nq)
+    try:
+        result = otg.calculate(inp, traj)
+    except RuntimeError as e:
+        raise SprayplanError(f"Ruckig rejected {what}: {e}") from e
+    if result not in (Result.Working, Result.Finished):
+        raise SprayplanError(f"Ruckig could not time {what}: {result}")
+    return traj
+
+
 def ruckig_move(limits: JointLimits, start: tuple, target: tuple, area_id: int = -1,
                 kind: str = "move", margin: float = 0.999) -> RuckigMove:
     """Time-optimal move from ``start`` to ``target``, each ``(q, qd, qdd)``.
@@ -48,23 +80,8 @@ def ruckig_move(limits: JointLimits, start: tuple, target: tuple, area_id: int =
     finite differences stay inside them. Raises ``SprayplanError`` when Ruckig fails or the
     move would leave the position limits.
     """
-    from ruckig import InputParameter, Result, Ruckig, Trajectory
-
     nq = len(limits.names)
-    otg = Ruckig(nq)
-    inp = InputParameter(nq)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = (list(map(float, v)) for v in start)
-    inp.target_position, inp.target_velocity, inp.target_acceleration = (list(map(float, v)) for v in target)
-    inp.max_velocity = list(limits.velocity * margin)
-    inp.max_acceleration = list(limits.acceleration * margin)
-    inp.max_jerk = list(limits.jerk * margin)
-    traj = Trajectory(nq)
-    try:
-        result = otg.calculate(inp, traj)
-    except RuntimeError as e:
-        raise SprayplanError(f"Ruckig rejected a {kind} move: {e}") from e
-    if result not in (Result.Working, Result.Finished):
-        raise SprayplanError(f"Ruckig could not time a {kind} move: {result}")
+    traj = ruckig_trajectory(limits, start, target, f"a {kind} move", margin)
     move = RuckigMove(traj, nq, area_id, kind)
     lo, hi = move.position_extrema()
     if np.any(lo < limits.lower - 1e-9) or np.any(hi > limits.upper + 1e-9):
