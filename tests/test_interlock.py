@@ -104,8 +104,11 @@ def test_resume_only_on_command_returns_onto_the_plan(boom, sweep):
 
 
 def test_stops_use_state_to_state_ruckig_only():
+    import importlib
+
     import planner.interlock as il
-    import planner.timing.ruckig_move as rm
+
+    rm = importlib.import_module("planner.timing.ruckig_move")
 
     src = inspect.getsource(il) + inspect.getsource(rm)
     assert "intermediate_positions" not in src
