@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["write_bytes_atomic", "write_json_atomic", "write_text_atomic"]
+__all__ = ["read_json", "write_bytes_atomic", "write_json_atomic", "write_text_atomic"]
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
@@ -43,3 +43,16 @@ def write_json_atomic(path: str | Path, obj: object, compact: bool = False) -> P
     text = (json.dumps(obj, separators=(",", ":"), allow_nan=False) if compact
             else json.dumps(obj, indent=1, allow_nan=False))
     return write_text_atomic(path, text + "\n")
+
+
+def read_json(path: str | Path) -> object:
+    """A JSON input file; ``BadInput`` naming it when missing or not JSON."""
+    from kinematics.errors import BadInput
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise BadInput(path, "no such file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise BadInput(path, f"not JSON: {e}") from e

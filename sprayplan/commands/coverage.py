@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -63,15 +62,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
     from planner.coverage import simulate_coverage
     from planner.trajectory import JointTrajectory
-    from sprayplan.io import write_json_atomic
+    from sprayplan.io import read_json, write_json_atomic
     from sprayplan.progress import ProgressBar
 
-    try:
-        traj = JointTrajectory.from_json(json.loads(args.trajectory.read_text()), str(args.trajectory))
-    except FileNotFoundError:
-        raise BadInput(args.trajectory, "no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInput(args.trajectory, f"not JSON: {e}") from e
+    traj = JointTrajectory.from_json(read_json(args.trajectory), str(args.trajectory))
     robot = load_from_args(args)
     P, N, A = _surface_with_areas(args.surface)
     bays = None
@@ -86,10 +80,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.areas:
         from perception.area import areas_from_json
 
-        try:
-            areas = areas_from_json(json.loads(args.areas.read_text()), str(args.areas))
-        except FileNotFoundError:
-            raise BadInput(args.areas, "no such file") from None
+        areas = areas_from_json(read_json(args.areas), str(args.areas))
         bays = [a.arch_x for a in areas]
     bar = ProgressBar("coverage")
     try:

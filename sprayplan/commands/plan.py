@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -116,13 +115,9 @@ def _areas_from_args(args: argparse.Namespace, robot) -> list:
         return [area_from_surface(P, N, 0, frame=robot.base)]
     if args.areas is None:
         raise BadInput("plan", "give AREAS_FILE or --surface FILE")
-    try:
-        obj = json.loads(Path(args.areas).read_text())
-    except FileNotFoundError:
-        raise BadInput(args.areas, "no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInput(args.areas, f"not JSON: {e}") from e
-    return areas_from_json(obj, str(args.areas))
+    from sprayplan.io import read_json
+
+    return areas_from_json(read_json(args.areas), str(args.areas))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-from kinematics.errors import BadInput
 from sprayplan.commands.robot import add_robot_args, load_from_args
 
 __all__ = ["add_parser", "run"]
@@ -34,14 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from planner.trajectory import JointTrajectory
     from planner.verify import verify
     from sprayplan.commands.plan import load_surface
+    from sprayplan.io import read_json
 
-    try:
-        obj = json.loads(args.trajectory.read_text())
-    except FileNotFoundError:
-        raise BadInput(args.trajectory, "no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BadInput(args.trajectory, f"not JSON: {e}") from e
-    traj = JointTrajectory.from_json(obj, str(args.trajectory))
+    traj = JointTrajectory.from_json(read_json(args.trajectory), str(args.trajectory))
     robot = load_from_args(args)
     P = N = None
     if args.surface is not None:
