@@ -323,7 +323,6 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     # Lean at most 90 % of the allowed angle: the verifier measures against its own smoothed normal.
     tilts = [0.0, 0.45 * math.radians(params.max_angle_deg), 0.9 * math.radians(params.max_angle_deg)]
     for area, surf, _ax, passes, area_m2 in plans:
-        t_embed = 0.0
         speeds: dict[int, float] = {}
         unreachable = []
         limit_skips: list[str] = []
@@ -395,8 +394,6 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     limit_skips.append(str(e))
                     continue
                 segments += [*moves, seg]
-                if sp.kind == "embed":
-                    t_embed += seg.duration
                 state = seg.end_state()
                 q_prev = state[0]
                 n_pass += 1
