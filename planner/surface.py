@@ -56,33 +56,78 @@ class ProfileSurface:
             object.__setattr__(self, "_kd", tree)
         return tree
 
+    def profile_at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fitted cross-section at ``s`` [m]: (u, w) points and unit normals, shape (K, 2).
+
+        Beyond the fitted range the profile is extended along its end tangents. Normals point
+        to the side the area's normals point to (toward the nozzle).
+        """
+        s = np.asarray(s, float)
+        sn, uv = self.profile_s, self.profile_uv
+        out = np.c_[np.interp(s, sn, uv[:, 0]), np.interp(s, sn, uv[:, 1])]
+        t0 = uv[1] - uv[0]
+        t1 = uv[-1] - uv[-2]
+        t0 /= max(np.linalg.norm(t0), 1e-12)
+        t1 /= max(np.linalg.norm(t1), 1e-12)
+        lo, hi = s < sn[0], s > sn[-1]
+        out[lo] = uv[0] + (s[lo] - sn[0])[:, None] * t0
+        out[hi] = uv[-1] + (s[hi] - sn[-1])[:, None] * t1
+        tan = np.gradient(uv, sn, axis=0)
+        tk = np.c_[np.interp(s, sn, tan[:, 0]), np.interp(s, sn, tan[:, 1])]
+        tk /= np.maximum(np.linalg.norm(tk, axis=1, keepdims=True), 1e-12)
+        return out, self._normal_sign() * np.c_[-tk[:, 1], tk[:, 0]]
+
+    def _normal_sign(self) -> float:
+        sign = self.__dict__.get("_nsign")
+        if sign is None:
+            tan = np.gradient(self.profile_uv, self.profile_s, axis=0)
+            tk = np.c_[np.interp(self.s_of_point, self.profile_s, tan[:, 0]),
+                       np.interp(self.s_of_point, self.profile_s, tan[:, 1])]
+            n2 = np.c_[self.normals @ self.u, self.normals @ self.w]
+            sign = 1.0 if np.sum(-tk[:, 1] * n2[:, 0] + tk[:, 0] * n2[:, 1]) >= 0 else -1.0
+            object.__setattr__(self, "_nsign", sign)
+        return sign
+
+    def _depth(self) -> np.ndarray:
+        """Each area point's offset from the fitted profile along its normal [m] (cached)."""
+        r = self.__dict__.get("_r")
+        if r is None:
+            c = np.c_[self.points @ self.u, self.points @ self.w]
+            prof, nrm = self.profile_at(self.s_of_point)
+            r = np.sum((c - prof) * nrm, axis=1)
+            object.__setattr__(self, "_r", r)
+        return r
+
     def sample(self, x: np.ndarray, s: np.ndarray, radius: float,
                normal_radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Surface points and smoothed unit normals at (x, s) [m].
+        """Surface points and smoothed unit normals at exactly (x, s) [m].
 
-        Each sample is the median of the area points within ``radius`` in (x, s) (the nearest
-        8 where fewer), shifted along the tunnel axis to the asked x; the normal is the mean
-        of the normals within ``normal_radius`` [m] (default ``radius``) of it in 3-D.
-        Beyond the area's x range the nearest data is extended.
+        A sample is the fitted profile at ``s`` at ``x`` along the axis, moved along the
+        profile normal by the median offset of the area points within ``radius`` in (x, s)
+        (the nearest 8 where fewer): the rock's local depth, without the grid snapping a
+        median of sparse points would bring. Beyond the area's x range the nearest data is
+        extended; beyond its s range the profile continues along its end tangent. The normal
+        is the mean of the area normals within ``normal_radius`` [m] (default ``radius``) of
+        the sample in 3-D.
         """
+        x = np.asarray(x, float)
+        s = np.asarray(s, float)
         tree = self._tree()
         tree3 = self.__dict__.get("_kd3")
         if tree3 is None:
             tree3 = cKDTree(self.points)
             object.__setattr__(self, "_kd3", tree3)
-        q = np.c_[x, s]
         lo, hi = self.x_of_point.min(), self.x_of_point.max()
-        q_clamped = np.c_[np.clip(x, lo, hi), s]
+        q_clamped = np.c_[np.clip(x, lo, hi), np.clip(s, *self.s_range)]
         idx_lists = tree.query_ball_point(q_clamped, radius)
         _, nearest = tree.query(q_clamped, k=min(8, len(self.points)))
-        P = np.empty((len(q), 3))
-        N = np.empty((len(q), 3))
-        for i, idx in enumerate(idx_lists):
-            if len(idx) < 4:
-                idx = np.atleast_1d(nearest[i])
-            pts = self.points[idx]
-            p = np.median(pts, axis=0)
-            P[i] = p + (x[i] - p @ self.axis) * self.axis
+        depth = self._depth()
+        r = np.array([np.median(depth[idx if len(idx) >= 4 else np.atleast_1d(nearest[i])])
+                      for i, idx in enumerate(idx_lists)])
+        prof, nrm = self.profile_at(s)
+        c = prof + r[:, None] * nrm
+        P = x[:, None] * self.axis + c[:, :1] * self.u + c[:, 1:] * self.w
+        N = np.empty((len(P), 3))
         # Normals: the mean over a footprint-sized ball in 3-D around each sample (the surface
         # the jet meets), so that folds of the (x, s) map on rough rock do not mix far points.
         balls = tree3.query_ball_point(P, normal_radius if normal_radius else radius)
