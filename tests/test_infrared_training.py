@@ -105,3 +105,46 @@ def test_a_few_steps_reduce_the_loss():
     finally:
         torch.set_num_threads(threads)
     assert min(losses[-3:]) < 0.8 * losses[0], losses
+
+
+def test_invisible_boxes_are_set_aside_as_voc_difficult():
+    from perception.metrics import mean_average_precision
+    from training.infrared.evaluate import map_with_difficult
+
+    # image a: one visible and one invisible box of class 0; image b: one visible box
+    truth = {"a": [([0, 0, 10, 10], 0), ([50, 50, 60, 60], 0)], "b": [([0, 0, 10, 10], 0)]}
+    hard = {"a": [False, True], "b": [False]}
+    dets = {"a": [([0, 0, 10, 10], 0.9, 0), ([50, 50, 60, 60], 0.8, 0), ([100, 100, 110, 110], 0.7, 0)],
+            "b": [([0, 0, 10, 10], 0.6, 0)]}
+    m, per = map_with_difficult(dets, truth, hard)
+    # by hand: the detection on the invisible box is ignored; TP 0.9, FP 0.7, TP 0.6 over 2
+    # positives: precision 1 at recall 0.5, 2/3 at recall 1 -> AP = 0.5 + 0.5 * 2/3
+    assert m == pytest.approx(0.5 + 0.5 * 2 / 3) and per[0]["positives"] == 2 and per[0]["ignored"] == 1
+    # without difficult boxes it is the plain VOC mAP
+    plain, _ = mean_average_precision(dets, truth)
+    same, _ = map_with_difficult(dets, truth, {"a": [False, False], "b": [False]})
+    assert same == pytest.approx(plain)
+    # plain VOC: 3 positives, TP TP FP TP -> AP = 1/3 + 1/3 + 1/3 * 3/4
+    assert plain == pytest.approx(2 / 3 + 0.25)
+
+
+def test_box_contrast_and_set_concatenation(tmp_path):
+    from training.infrared.data import box_contrast, concat_ir_sets, load_ir_meta, load_ir_set
+
+    clean = np.full((40, 40), 90, np.uint8)
+    inst = np.full((40, 40), -1, np.int16)
+    inst[10:20, 10:14] = 0
+    inst[25:35, 25:30] = 1
+    clean[10:20, 10:14] = 91  # one grey level: invisible
+    clean[25:35, 25:30] = 130  # a warm thing
+    assert box_contrast(clean, inst, 0) == pytest.approx(1.0)
+    assert box_contrast(clean, inst, 1) == pytest.approx(40.0)
+    for i, n in enumerate((2, 3)):
+        np.savez_compressed(tmp_path / f"{i}.npz", images=np.full((n, 4, 4), i, np.uint8),
+                            boxes=np.ones((n, 4), np.float32), classes=np.full(n, i), counts=np.ones(n, int),
+                            kinds=np.zeros(n, int), contrast=np.full(n, 5.0 * i, np.float32))
+    out = concat_ir_sets([tmp_path / "0.npz", tmp_path / "1.npz"], tmp_path / "all.npz")
+    imgs, boxes, classes = load_ir_set(out)
+    kinds, contrast = load_ir_meta(out)
+    assert len(imgs) == 5 and [int(c[0]) for c in classes] == [0, 0, 1, 1, 1]
+    assert [float(c[0]) for c in contrast] == [0, 0, 5, 5, 5] and len(kinds) == 5

@@ -22,6 +22,8 @@ from training import require_torch
 __all__ = ["evaluate", "main", "train"]
 
 CROP = (256, 192)
+# obstacle kinds of the extra training scenes: boards and bottles (class obstacle) twice as often
+OBSTACLE_HEAVY = ("person", "board", "bottle", "machine", "board", "bottle")
 
 
 def _targets(boxes, classes, idx, offsets, size, torch):
@@ -64,8 +66,11 @@ def _batch(images, boxes, classes, idx, rng, crop, torch):
 
 
 def train(model, images, boxes, classes, epochs: int, full_epochs: int, lr: float = 3e-3, batch: int = 16,
-          seed: int = 0, log=print) -> list[float]:
-    """AdamW + one-cycle; crops for ``epochs - full_epochs`` epochs, then full frames."""
+          seed: int = 0, log=print, on_epoch=None) -> list[float]:
+    """AdamW + one-cycle; crops for ``epochs - full_epochs`` epochs, then full frames.
+
+    ``on_epoch(epoch)`` (1-based), if given, runs after each epoch (checkpoints, validation).
+    """
     torch = require_torch()
     from training.infrared.loss import IRLoss
 
@@ -94,17 +99,23 @@ def train(model, images, boxes, classes, epochs: int, full_epochs: int, lr: floa
         hist.append(float(np.mean(losses)))
         log(f"epoch {ep + 1}/{epochs} ({'crops' if crop else 'full'}) loss {hist[-1]:.4f} last parts "
             f"{tuple(round(p, 3) for p in parts)} ({time.time() - t0:.0f} s)")
+        if on_epoch is not None:
+            on_epoch(ep + 1)
     return hist
 
 
-def evaluate(model_path: Path, images, boxes, classes, threads: int = 1) -> dict:
+def evaluate(model_path: Path, images, boxes, classes, threads: int = 1, contrast=None, latency: bool = True) -> dict:
     """mAP@0.5 (VOC all-point) per class on a set, and the median latency of one frame [ms].
 
+    ``contrast`` (per image, one value per box, ``training.infrared.data.load_ir_meta``) adds
+    ``map50_visible`` / ``ap50_visible``: the same with the thermally invisible boxes (contrast
+    below ``INVISIBLE_CONTRAST``) set aside as VOC ``difficult`` (``training.infrared.evaluate``).
     Latency is wall time and process CPU time (all threads) of ``InfraredDetector.detect``; on a
     shared, loaded machine the wall time grows with the load, the CPU time does not.
     """
     from perception.metrics import mean_average_precision
     from perception.safety.detector import InfraredDetector
+    from training.infrared.evaluate import INVISIBLE_CONTRAST, map_with_difficult
 
     det = InfraredDetector(model_path, score_threshold=0.05, threads=threads)
     dets, truth = {}, {}
@@ -112,6 +123,17 @@ def evaluate(model_path: Path, images, boxes, classes, threads: int = 1) -> dict
         dets[str(i)] = [(d.box, d.score, d.class_id) for d in det.detect(img)]
         truth[str(i)] = [(b, int(c)) for b, c in zip(boxes[i], classes[i], strict=True)]
     m, per = mean_average_precision(dets, truth, 0.5)
+    out = {"map50": round(m, 4), "ap50": {det.classes[c]: round(r.ap, 4) for c, r in per.items()},
+           "positives": {det.classes[c]: r.positives for c, r in per.items()}, "images": len(images)}
+    if contrast is not None:
+        hard = {str(i): np.asarray(c) < INVISIBLE_CONTRAST for i, c in enumerate(contrast)}
+        mv, pv = map_with_difficult(dets, truth, hard, 0.5)
+        out.update({"map50_visible": round(mv, 4), "ap50_visible": {det.classes[c]: round(r["ap"], 4)
+                                                                    for c, r in pv.items()},
+                    "invisible": {det.classes[c]: r["ignored"] for c, r in pv.items()},
+                    "invisible_contrast": INVISIBLE_CONTRAST})
+    if not latency:
+        return out
     # latency at the operating threshold (the detector's default), after warm-up
     run = InfraredDetector(model_path, threads=threads)
     times, cpu = [], []
@@ -120,10 +142,31 @@ def evaluate(model_path: Path, images, boxes, classes, threads: int = 1) -> dict
         run.detect(img)
         times.append(time.perf_counter() - t)
         cpu.append(time.process_time() - c)
-    return {"map50": round(m, 4), "ap50": {det.classes[c]: round(r.ap, 4) for c, r in per.items()},
-            "positives": {det.classes[c]: r.positives for c, r in per.items()}, "images": len(images),
-            "latency_ms_median": round(float(np.median(times[10:]) * 1e3), 2),
+    return {**out, "latency_ms_median": round(float(np.median(times[10:]) * 1e3), 2),
             "cpu_ms_median": round(float(np.median(cpu[10:]) * 1e3), 2), "threads": threads}
+
+
+def _sets(args, log) -> tuple[Path, Path, Path]:
+    """The training, validation and test sets, rendered where missing (about 1.5 s a scene)."""
+    from training.infrared.data import concat_ir_sets, render_ir_set
+
+    train = args.data / f"ir_train_{args.train_scenes}_{args.obstacle_scenes}.npz"
+    val, test = args.data / "ir_val.npz", args.data / "ir_test.npz"
+    if not train.is_file():
+        log(f"rendering {train}")
+        parts = [render_ir_set(train.with_suffix(".a.npz"), args.train_scenes, 6, seed=1)]
+        if args.obstacle_scenes:
+            # scenes that draw boards and bottles twice as often (the weakest class)
+            parts.append(render_ir_set(train.with_suffix(".b.npz"), args.obstacle_scenes, 6, seed=1,
+                                       first_scene=args.train_scenes, kinds=OBSTACLE_HEAVY))
+        concat_ir_sets(parts, train)
+        for q in parts:
+            q.unlink()
+    if not val.is_file():
+        render_ir_set(val, 30, 5, seed=55)
+    if not test.is_file():
+        render_ir_set(test, args.test_scenes, 5, seed=77)
+    return train, val, test
 
 
 def main(argv=None) -> int:
@@ -132,15 +175,18 @@ def main(argv=None) -> int:
     from training.export import _set_meta
     from training.infrared.card import card_text
     from training.infrared.config import IRConfig
-    from training.infrared.data import load_ir_set, render_ir_set
+    from training.infrared.data import load_ir_meta, load_ir_set
     from training.infrared.model import ExportWrapper, IRYolo
 
     ap = argparse.ArgumentParser(prog="python -m training.infrared.train", description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=Path("training/data"))
     ap.add_argument("--out", type=Path, default=Path("perception/models"))
+    ap.add_argument("--run", type=Path, default=None, help="checkpoints and log (default DATA/runs/ir_yolo_se)")
     ap.add_argument("--epochs", type=int, default=36)
     ap.add_argument("--full-epochs", type=int, default=4)
-    ap.add_argument("--train-scenes", type=int, default=100)
+    ap.add_argument("--train-scenes", type=int, default=250, help="scenes of 6 frames, all four kinds alike")
+    ap.add_argument("--obstacle-scenes", type=int, default=100,
+                    help="more scenes of 6 frames that draw boards and bottles twice as often")
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads (1: on a loaded 2-core machine 2 threads spin and run 10x slower)")
@@ -149,9 +195,14 @@ def main(argv=None) -> int:
     ap.add_argument("--init", type=Path, default=None, help="start from these weights (.pt) to fine-tune")
     ap.add_argument("--lr", type=float, default=3e-3, help="peak learning rate of the one-cycle schedule")
     ap.add_argument("--neg-floor", type=float, default=None, help="IRConfig.neg_floor for this run")
+    ap.add_argument("--val-every", type=int, default=4,
+                    help="validation mAP (seed-55 set) every N epochs and at the end; the best is exported")
+    ap.add_argument("--min-contrast", type=float, default=0.0,
+                    help="training boxes of less thermal contrast [grey levels] are background (default 0: keep "
+                    "all; a board at the rock's temperature still hides the wall foot behind it)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
-    run = args.data / "runs" / "ir_yolo_se"
+    run = args.run if args.run is not None else args.data / "runs" / "ir_yolo_se"
     run.mkdir(parents=True, exist_ok=True)
 
     def log(msg):
@@ -160,13 +211,19 @@ def main(argv=None) -> int:
             f.write(msg + "\n")
 
     t_start = time.time()
-    train_path, test_path = args.data / "ir_train.npz", args.data / "ir_test.npz"
-    if not train_path.is_file():
-        render_ir_set(train_path, args.train_scenes, 6, seed=1)
-    if not test_path.is_file():
-        render_ir_set(test_path, args.test_scenes, 5, seed=77)
+    train_path, val_path, test_path = _sets(args, log)
     images, boxes, classes = load_ir_set(train_path)
-    log(f"{len(images)} training images, {sum(len(b) for b in boxes)} boxes")
+    meta = load_ir_meta(train_path)
+    if args.min_contrast > 0 and meta is not None:
+        # a box with no thermal contrast is not in the image: as a positive it would teach the net
+        # to see boards in plain rock; it stays background (the test still counts it, see evaluate)
+        keep = [np.asarray(c) >= args.min_contrast for c in meta[1]]
+        log(f"{sum(int((~k).sum()) for k in keep)} training boxes below contrast {args.min_contrast} left as "
+            "background")
+        boxes = [b[k] for b, k in zip(boxes, keep, strict=True)]
+        classes = [c[k] for c, k in zip(classes, keep, strict=True)]
+    log(f"{len(images)} training images ({train_path.name}), {sum(len(b) for b in boxes)} boxes, "
+        f"per class {np.bincount(np.concatenate(classes), minlength=3).tolist()}")
     cfg = IRConfig()
     model = IRYolo(cfg)
     history = []
@@ -183,24 +240,54 @@ def main(argv=None) -> int:
         cfg = dataclasses.replace(cfg, neg_floor=args.neg_floor)
         model.cfg = cfg
     log(f"{sum(p.numel() for p in model.parameters())} parameters")
+    step = {"epochs": args.epochs, "full_epochs": args.full_epochs, "lr": args.lr, "neg_floor": cfg.neg_floor,
+            "train_images": len(images), "seed": args.seed + len(history)}
+    vi, vb, vc = load_ir_set(val_path)
+    w, h = cfg.input_size
+    best = {"map50": -1.0, "epoch": 0}
+
+    def export(path):
+        model.eval()
+        torch.onnx.export(ExportWrapper(model).eval(), torch.zeros(1, 1, h, w), str(path),
+                          input_names=["image"], output_names=["detections"], opset_version=17, dynamo=False)
+        _set_meta(path, cfg)
+
+    def on_epoch(ep):
+        torch.save({"config": cfg.to_json(), "weights": model.state_dict(), "history": history, "epoch": ep,
+                    "step": step}, run / "last.pt")
+        if ep == args.epochs or (args.val_every and ep % args.val_every == 0):
+            export(run / "val.onnx")
+            r = evaluate(run / "val.onnx", vi, vb, vc, args.eval_threads, latency=False)
+            log(f"  validation after epoch {ep}: mAP@0.5 {r['map50']:.4f} {r['ap50']}")
+            # only full-frame epochs are candidates: crops leave the border statistics untrained
+            if ep > args.epochs - args.full_epochs and r["map50"] > best["map50"]:
+                best.update(map50=r["map50"], epoch=ep, ap50=r["ap50"])
+                torch.save({"config": cfg.to_json(), "weights": model.state_dict(), "history": history},
+                           run / "best.pt")
+        model.train()
+
     train(model, images, boxes, classes, args.epochs, args.full_epochs, lr=args.lr, seed=args.seed + len(history),
-          log=log)
-    history = [*history, {"epochs": args.epochs, "full_epochs": args.full_epochs, "lr": args.lr,
-                          "neg_floor": cfg.neg_floor}]
+          log=log, on_epoch=on_epoch)
+    if best["epoch"]:
+        model.load_state_dict(torch.load(run / "best.pt", map_location="cpu")["weights"])
+        log(f"best validation epoch {best['epoch']}: mAP@0.5 {best['map50']:.4f}")
+    history = [*history, {**step, "chosen_epoch": best["epoch"] or args.epochs, "val_map50": best["map50"]}]
     torch.save({"config": cfg.to_json(), "weights": model.state_dict(), "history": history}, run / "ir_yolo_se.pt")
     args.out.mkdir(parents=True, exist_ok=True)
     onnx_path = args.out / "ir_yolo_se.onnx"
-    w, h = cfg.input_size
-    torch.onnx.export(ExportWrapper(model.eval()).eval(), torch.zeros(1, 1, h, w), str(onnx_path),
-                      input_names=["image"], output_names=["detections"], opset_version=17, dynamo=False)
-    _set_meta(onnx_path, cfg)
+    export(onnx_path)
     ti, tb, tc = load_ir_set(test_path)
-    metrics = {"test": evaluate(onnx_path, ti, tb, tc, args.eval_threads),
-               "train_subset": evaluate(onnx_path, images[:100], boxes[:100], classes[:100], args.eval_threads),
+    meta = load_ir_meta(test_path)
+    metrics = {"test": evaluate(onnx_path, ti, tb, tc, args.eval_threads, contrast=meta and meta[1]),
+               "validation": evaluate(onnx_path, vi, vb, vc, args.eval_threads, latency=False),
+               "train_subset": evaluate(onnx_path, images[:100], boxes[:100], classes[:100], args.eval_threads,
+                                        latency=False),
                "config": json.loads(cfg.to_json()), "schedule": history,
                "epochs": sum(h["epochs"] for h in history), "full_epochs": sum(h["full_epochs"] for h in history),
-               "train_images": len(images), "parameters": sum(p.numel() for p in model.parameters()),
+               "train_images": len(images), "train_set": train_path.name,
+               "parameters": sum(p.numel() for p in model.parameters()),
                "train_time_s": round(time.time() - t_start),
+               "size_bytes": onnx_path.stat().st_size,
                "sha256": hashlib.sha256(onnx_path.read_bytes()).hexdigest()}
     (args.out / "ir_yolo_se.json").write_text(json.dumps(metrics, indent=1), encoding="utf-8")
     (args.out / "ir_yolo_se.md").write_text(card_text(metrics), encoding="utf-8")
