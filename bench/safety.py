@@ -102,7 +102,7 @@ def distances():
 
 def detector():
     from perception.safety.detector import default_ir_model_path
-    from training.infrared.data import load_ir_set, render_ir_set
+    from training.infrared.data import load_ir_meta, load_ir_set, render_ir_set
     from training.infrared.train import evaluate
 
     model = default_ir_model_path()
@@ -112,7 +112,8 @@ def detector():
     if not test.is_file():
         render_ir_set(test, 30, 5, seed=77)
     ims, bx, cl = load_ir_set(test)
-    return {"model": model.name, **evaluate(model, ims, bx, cl, threads=1)}
+    meta = load_ir_meta(test)  # None for a set rendered before kinds and contrasts were kept
+    return {"model": model.name, **evaluate(model, ims, bx, cl, threads=1, contrast=meta and meta[1])}
 
 
 def frame_timing(frames: int = 20):

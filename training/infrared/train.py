@@ -241,7 +241,8 @@ def main(argv=None) -> int:
         model.cfg = cfg
     log(f"{sum(p.numel() for p in model.parameters())} parameters")
     step = {"epochs": args.epochs, "full_epochs": args.full_epochs, "lr": args.lr, "neg_floor": cfg.neg_floor,
-            "train_images": len(images), "seed": args.seed + len(history)}
+            "train_images": len(images), "train_set": train_path.name, "seed": args.seed + len(history),
+            "val_every": args.val_every, "min_contrast": args.min_contrast}
     vi, vb, vc = load_ir_set(val_path)
     w, h = cfg.input_size
     best = {"map50": -1.0, "epoch": 0}
