@@ -43,6 +43,7 @@ def _scores(cs, results):
             truth = rock & seen & (pw[:, 0] > x0) & (pw[:, 0] < x1)
             found = np.zeros(len(pw), bool)
             found[b.raw_index] = True
+            found &= seen  # the seed's metric: in view (ours also takes the bay's rock beyond the image)
             hit += np.count_nonzero(found & truth)
             n_true += truth.sum()
             n_found += found.sum()
@@ -63,9 +64,11 @@ def main() -> None:
     print(f"cores {os.cpu_count()}, load average {load:.1f} (timings scale with it); "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; boxes: "
           + ("shipped detector" if detector else "TRUTH BOXES (no model in perception/models/)"))
-    variants = {"boxes only": FusionConfig(refine_lines=False),
-                "seed lines (2 longest)": FusionConfig(lines=LineConfig(tile_px=1e6, pick="longest")),
-                "ours (tiles, outer)": FusionConfig()}
+    variants = {"boxes only": FusionConfig(refine_lines=False, refine_scan=False),
+                "seed lines (2 longest)": FusionConfig(lines=LineConfig(tile_px=1e6, pick="longest"),
+                                                       refine_scan=False),
+                "tiles, outer (image)": FusionConfig(refine_scan=False),
+                "ours (+ scan)": FusionConfig()}
     for name in ("frontal", "inclined"):
         scene = sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=11)
         cs = sim.simulate(scene)

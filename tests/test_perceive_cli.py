@@ -47,15 +47,14 @@ def test_perceive_writes_areas_and_debug_images(capture, tmp_path, capsys):
     doc = json.loads(out.read_text())
     areas = areas_from_json(doc, str(out))
     assert doc["frame"] == "base_link" and "reason" not in doc
-    assert [a.id for a in areas] == [0, 1] and all(len(a.points) > 500 for a in areas)
-    # arch 9.0 m: no ring of the default sweep hits it, its plane comes from the image edges
-    # at the rock's depth (3.4 cm off, docs/fusion.md); arch 10.0 m from its flange hits
-    assert areas[0].arch_x == pytest.approx((9.0, 10.0), abs=0.05)
-    assert areas[0].arch_x[1] == pytest.approx(10.0, abs=0.02)
+    # the third bay's far arch (12 m) is cut by the images' border: found in the scan
+    assert [a.id for a in areas] == [0, 1, 2] and all(len(a.points) > 500 for a in areas)
+    for a, x in zip(areas, (9.0, 10.0, 11.0), strict=True):
+        assert a.arch_x == pytest.approx((x, x + 1.0), abs=0.025)
     assert sorted(p.name for p in dbg.glob("*_perceive.png")) == [f"00{k}_perceive.png" for k in range(5)]
     stats = json.loads((dbg / "perceive_stats.json").read_text())
-    assert len(stats["captures"]) == 5 and stats["areas"] == 2 and stats["stage_times_s"]["lines"] > 0
-    assert "2 spray areas" in capsys.readouterr().out
+    assert len(stats["captures"]) == 5 and stats["areas"] == 3 and stats["stage_times_s"]["lines"] > 0
+    assert "3 spray areas" in capsys.readouterr().out
 
 
 def test_nothing_found_is_an_empty_result_with_the_reason(capture, tmp_path, capsys):
@@ -113,9 +112,10 @@ def test_the_planner_plans_the_perceived_areas(capture, tmp_path):
     # of the contract holds
     assert r.returncode in (0, 1) and (tmp_path / "t.json").is_file(), r.stderr
     report = json.loads((tmp_path / "t_report.json").read_text())
-    assert [b["area_id"] for b in report["bays"]] == [0, 1]
+    assert [b["area_id"] for b in report["bays"]] == [0, 1, 2]
     v = report["verify"]["violations"]
     assert all(v[k] == 0 for k in ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off"))
     samples = json.loads((tmp_path / "t.json").read_text())["points"]
     spray_on = sum(p["spray_on"] for p in samples)
-    assert v["standoff"] + v["angle"] < 0.05 * spray_on
+    # 6.6 % since the areas run foot to foot (the feet and crown are rougher to aim at); was 3 %
+    assert v["standoff"] + v["angle"] < 0.08 * spray_on

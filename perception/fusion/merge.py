@@ -66,6 +66,8 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         P = np.concatenate([b.points for b in bs])
         N = np.concatenate([b.normals for b in bs])
         P, N = voxel_merge(P, N, voxel)
+        ok = np.linalg.norm(N, axis=1) > 0.5  # normals that contradict each other: not one surface
+        P, N = P[ok], N[ok]
         w = np.array([len(b.raw_index) for b in bs], dtype=float)
         score = float(np.average([b.score for b in bs], weights=w))
         pl, pr = planes[k], planes[k + 1]

@@ -19,6 +19,7 @@ from perception.camera import Calibration
 from perception.fusion.arch_plane import ArchPlane, arch_scatter, common_normal, fit_arch_plane, flange_plane
 from perception.fusion.clustering import euclidean_clusters
 from perception.fusion.projection import Projection, project_cloud
+from perception.fusion.scan3d import ScanConfig, scan_arches
 from perception.lines import ArchEdges, LineConfig, box_edges, refine_box
 
 __all__ = ["BayObservation", "CaptureResult", "FusionConfig", "perceive_capture"]
@@ -55,6 +56,13 @@ class FusionConfig:
         95th percentile of height above the rock; the web and outer flange lie lower).
     refine_lines: False: the detector's boxes are the arches' edges (the seed's "without LSD").
     lines: the line refinement's parameters.
+    refine_scan: True (ours): the arch planes refined in the whole scan, the next arch one
+        spacing beyond found there, and each bay's points selected in 3-D between the planes over
+        the whole profile the rings cover (perception.fusion.scan3d); False: the seed's
+        selection in the image only.
+    scan: parameters of that refinement.
+    max_up: bay points whose normal faces up (cosine to the frame's z above this) are the
+        floor, not rock, and are dropped (frame z up: ``base_link``; only with ``refine_scan``).
     """
 
     d_th: float = 0.3
@@ -74,6 +82,9 @@ class FusionConfig:
     flange_band: float = 0.05
     refine_lines: bool = True
     lines: LineConfig = field(default_factory=LineConfig)
+    refine_scan: bool = True
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    max_up: float = 0.8
 
     def validate(self) -> FusionConfig:
         """Raise ``BadInput`` unless every value is in range; returns self."""
@@ -399,49 +410,86 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     t = time.perf_counter()
     kept = []
     for i, cand in candidates:
-        if len(cand) < cfg.min_bay_points:
-            notes.append(f"bay between arches {i} and {i + 1}: {len(cand)} points, too few")
+        got = _cluster(pts, proj.index[cand], cfg)
+        if isinstance(got, str):
+            notes.append(f"bay between arches {i} and {i + 1}: {got}")
             continue
-        raw = proj.index[cand]
-        P = pts[raw]
-        # clustered as centroids of d_th / 3 voxels: the seed's clusters up to a third of d_th
-        # at the ends of a gap, with a tenth of the neighbour pairs of the raw points
-        inv_c, cent_c, counts_c = _voxels(P, cfg.d_th / 3)
-        labels = euclidean_clusters(cent_c, cfg.d_th)
-        sizes = np.bincount(labels, weights=counts_c)
-        m = (sizes[labels] >= cfg.min_cluster_share * sizes.max())[inv_c]
-        if m.sum() < cfg.min_bay_points:
-            notes.append(f"bay between arches {i} and {i + 1}: largest cluster {int(sizes.max())} points, too few")
-            continue
-        _, cent, _ = _voxels(P[m], cfg.voxel)
-        if len(cent) < 3:
-            continue
-        kept.append((i, raw[m], len(cand), cent))
+        kept.append((i, i + 1, got[0], len(cand), got[1], got[2]))
     times["cluster"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    bay_lidar = []
-    for i, raw, ncand, p in kept:
-        n, step = _estimate_normals(p, cfg.normal_k, np.zeros(3))
-        ok = step <= cfg.max_step  # slivers of flange or web at the bay's edges stand out
-        if ok.sum() >= 3:
-            bay_lidar.append((i, raw, ncand, p[ok], n[ok]))
+    bay_lidar = _with_normals(kept, cfg)
     times["normals"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    planes = _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
+    planes = _arch_planes(arches, [(i, raw, nc, p, n) for i, _, raw, nc, p, n in bay_lidar],
+                          inside, lo, hi, a, c, pts, proj, calib, cfg)
     times["planes"] = time.perf_counter() - t
+
+    if cfg.refine_scan and bay_lidar:
+        t = time.perf_counter()
+        sa = scan_arches(pts, planes, [(i, j) for i, j, *_ in bay_lidar], cfg.scan)
+        if sa is not None:
+            planes = [sa.plane(k, pts) for k in range(len(sa.offsets))]
+            if sa.next_arches:
+                notes.append(f"{sa.next_arches} arch(es) beyond the image's found in the scan")
+            kept = []
+            for i, j, idx in sa.bays:
+                got = _cluster(pts, idx, cfg)
+                if isinstance(got, str):
+                    notes.append(f"bay between arches {i} and {j} in the scan: {got}")
+                    continue
+                kept.append((i, j, got[0], len(idx), got[1], got[2]))
+        times["scan"] = time.perf_counter() - t
+        if sa is not None:
+            t = time.perf_counter()
+            up = np.linalg.inv(T)[:3, :3] @ np.array([0.0, 0.0, 1.0]) if T_frame_lidar is not None else None
+            bay_lidar = _with_normals(kept, cfg, up)
+            times["normals"] += time.perf_counter() - t
 
     t = time.perf_counter()
     R, tr = T[:3, :3], T[:3, 3]
     bays = []
-    for i, raw, ncand, p, n in bay_lidar:
-        if planes[i] is None or planes[i + 1] is None:
-            notes.append(f"bay between arches {i} and {i + 1}: an arch plane could not be estimated")
+    for i, j, raw, ncand, p, n in bay_lidar:
+        if planes[i] is None or planes[j] is None:
+            notes.append(f"bay between arches {i} and {j}: an arch plane could not be estimated")
             continue
-        score = min(arches[i].score, arches[i + 1].score) * len(raw) / max(ncand, 1)
-        bays.append(BayObservation(i, i + 1, p @ R.T + tr, n @ R.T, raw, ncand, float(np.clip(score, 0, 1))))
+        s_i = arches[i].score if i < len(arches) else arches[j].score
+        s_j = arches[j].score if j < len(arches) else s_i
+        score = min(s_i, s_j) * len(raw) / max(ncand, 1)
+        bays.append(BayObservation(i, j, p @ R.T + tr, n @ R.T, raw, ncand, float(np.clip(score, 0, 1))))
     planes = [None if p is None else _transform_plane(p, T) for p in planes]
     times["transform"] = time.perf_counter() - t
     reason = None if bays else f"{source}: no bay found (" + ("; ".join(notes) or "no points between arches") + ")"
     return CaptureResult(frame, arches, planes, bays, proj, times, reason, notes)
+
+
+def _cluster(pts: np.ndarray, raw: np.ndarray, cfg: FusionConfig):
+    """(scan indices kept, voxel centroids, voxel of each kept index) of the seed's clustering, or why not."""
+    if len(raw) < cfg.min_bay_points:
+        return f"{len(raw)} points, too few"
+    P = pts[raw]
+    # clustered as centroids of d_th / 3 voxels: the seed's clusters up to a third of d_th
+    # at the ends of a gap, with a tenth of the neighbour pairs of the raw points
+    inv_c, cent_c, counts_c = _voxels(P, cfg.d_th / 3)
+    labels = euclidean_clusters(cent_c, cfg.d_th)
+    sizes = np.bincount(labels, weights=counts_c)
+    m = (sizes[labels] >= cfg.min_cluster_share * sizes.max())[inv_c]
+    if m.sum() < cfg.min_bay_points:
+        return f"largest cluster {int(sizes.max())} points, too few"
+    inv, cent, _ = _voxels(P[m], cfg.voxel)
+    if len(cent) < 3:
+        return "fewer than 3 voxels"
+    return raw[m], cent, inv
+
+
+def _with_normals(kept, cfg: FusionConfig, up: np.ndarray | None = None) -> list:
+    """Normals of each kept bay; points standing out of their neighbours (and, with ``up``, the floor) dropped."""
+    out = []
+    for i, j, raw, ncand, p, inv in kept:
+        n, step = _estimate_normals(p, cfg.normal_k, np.zeros(3))
+        rock = n @ up <= cfg.max_up if up is not None else np.ones(len(p), bool)  # facing up: the floor
+        ok = rock & (step <= cfg.max_step)  # slivers of flange or web at the bay's edges stand out
+        if ok.sum() >= 3:
+            out.append((i, j, raw[rock[inv]], ncand, p[ok], n[ok]))
+    return out

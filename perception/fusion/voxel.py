@@ -23,4 +23,5 @@ def voxel_merge(points: np.ndarray, normals: np.ndarray | None, size: float) -> 
     N = np.zeros((len(counts), 3))
     np.add.at(N, inv, np.asarray(normals, dtype=float).reshape(-1, 3))
     norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return out, N / np.where(norm > 1e-12, norm, 1.0)
+    mean_len = norm / counts[:, None]  # below 1 where the voxel's normals disagree
+    return out, N / np.where(norm > 1e-12, norm, 1.0) * (mean_len > 0.5)
