@@ -212,3 +212,34 @@ def test_shipped_model_matches_its_card_and_its_map():
     truth = drive_poses(tunnel.config, 1, seed=901)[0]
     pose = reg.predict(tunnel.scan_at(truth, seed=901).points)
     assert pose.shape == (4,) and 0 <= pose[0] <= tunnel.config.length and abs(pose[3]) < 0.5
+
+
+def test_distance_field_matches_the_kd_tree_within_half_a_cell():
+    from scipy.spatial import cKDTree
+
+    from perception.reloc.distance import DistanceField
+
+    rng = np.random.default_rng(3)
+    pts = np.c_[rng.uniform(0, 20, 3000), rng.uniform(-3, 3, 3000), rng.uniform(0, 4, 3000)]
+    pts[:, 1] = np.where(pts[:, 1] > 0, 3.0, -3.0)  # two walls
+    field = DistanceField(pts, cell=0.2, trunc=1.0)
+    q = np.c_[rng.uniform(-5, 25, 20000), rng.uniform(-6, 6, 20000), rng.uniform(-2, 6, 20000)]
+    d, _ = cKDTree(pts).query(q)
+    got = field.query(q)
+    assert got.shape == (20000,) and got.dtype == np.float32
+    assert np.abs(got - np.minimum(d, 1.0)).max() <= 0.2 * math.sqrt(3) / 2 + 1.0 / 255 + 1e-6
+    assert np.all(got[d > 1.2] == pytest.approx(1.0))  # far from the map, and outside its blocks
+    assert field.query(q.reshape(100, 200, 3)).shape == (100, 200)
+    with pytest.raises(BadInput):
+        DistanceField(pts, cell=0.1, block=4, trunc=1.0)  # truncation beyond one block
+
+
+def test_scan_context_yaw_is_finer_than_a_sector(short):
+    tunnel, rmap = short
+    errs = []
+    for k, truth in enumerate(drive_poses(SHORT, 6, seed=55)):
+        c = rmap.candidates[np.argmin(np.hypot(*(rmap.candidates[:, :2] - truth[:2]).T))]
+        truth = np.r_[c[:3], truth[3]]  # at a database pose: only the yaw differs
+        pose, _ = rmap.index.query(tunnel.scan_at(truth, seed=55_000 + k).points, k=1, shortlist=None)[0]
+        errs.append(abs(math.degrees((pose[3] - truth[3] + math.pi) % (2 * math.pi) - math.pi)))
+    assert np.median(errs) < 0.7, errs  # the 6 deg sectors alone: a median near 1.5 deg

@@ -57,15 +57,30 @@ class RelocMap:
         """KD-tree over all points."""
         return cKDTree(self.points)
 
-    @cached_property
-    def target(self):
-        """``perception.registration.PlaneTarget`` of the map voxelised to ``normal_voxel`` with normals."""
+    def _plane_target(self, voxel: float):
         from perception.registration import PlaneTarget, estimate_normals
 
-        key = np.floor(self.points / self.normal_voxel).astype(np.int64)
+        key = np.floor(self.points / voxel).astype(np.int64)
         _, first = np.unique(key, axis=0, return_index=True)
         P = self.points[np.sort(first)].astype(np.float64)
         return PlaneTarget.build(P, estimate_normals(P, k=12))
+
+    @cached_property
+    def target(self):
+        """``perception.registration.PlaneTarget`` of the map voxelised to ``normal_voxel`` with normals."""
+        return self._plane_target(self.normal_voxel)
+
+    @cached_property
+    def coarse_target(self):
+        """The same at twice ``normal_voxel`` (the coarse ICP pass: a quarter of the points)."""
+        return self._plane_target(2 * self.normal_voxel)
+
+    @cached_property
+    def distance_field(self):
+        """``perception.reloc.distance.DistanceField`` of the points (0.2 m cells, truncated at 1 m)."""
+        from perception.reloc.distance import DistanceField
+
+        return DistanceField(self.points, self.tree)
 
     @cached_property
     def candidates(self) -> np.ndarray:

@@ -1,9 +1,13 @@
-"""ICP refinement of a coarse pose against the map, with degeneracy handling and a confidence.
+"""ICP refinement of coarse poses against the map, with degeneracy handling and a confidence.
 
-From each prior, hypotheses are laid along the local tunnel axis (a regressed prior is best off
-along the axis, where a tunnel looks alike), scored by the scan's truncated distance to the map,
-and the best ``icp_hypotheses`` are refined by ``perception.registration.point_to_plane_icp``
-(a coarse pass with 1.0 m pairs, then a fine one with 0.3 m pairs). The result is
+From each prior, hypotheses are laid along the local tunnel axis (a regressed prior is worst off
+along the axis, where a tunnel looks alike), optionally also turned by 180 deg (a symmetric
+section seen backwards looks alike), and all are ranked by the scan's mean truncated distance to
+the map, read from the map's distance field (``RelocMap.distance_field``: one array lookup per
+point, so hundreds of hypotheses cost a few milliseconds). Only the best distinct hypothesis goes
+through ``perception.registration.point_to_plane_icp`` (a coarse pass on a sparser scan with
+1.0 m pairs, then a fine one with 0.3 m pairs); the next ones only while no pose is localised,
+or when one ranks close enough behind the best to make the answer ambiguous. The result is
 "not localised" when the fit is poor, when ICP reports the tunnel axis as degenerate (the
 position along it then comes from the prior, not from the scan), or when a second, distinct
 pose fits almost as well (ambiguous).
@@ -26,26 +30,42 @@ __all__ = ["RefineConfig", "refine_pose"]
 class RefineConfig:
     """Refinement settings (lengths in m).
 
-    voxel: scan downsampling; max_range: scan points farther are dropped; axial_offsets: the
-    hypotheses along the axis from each prior; icp_hypotheses: how many are refined; inlier: a
-    scan point within it of the map counts for the fitness; min_confidence: localised at or above;
-    (0.7: right poses on the held-out drive and the mine map score 0.78-0.89, the wrong ones
-    seen there up to 0.55); ambiguity: a runner-up farther than this from the best and within ``ambiguity_margin`` of
-    its fitness makes the result ambiguous.
+    voxel: scan downsampling for the fine ICP pass and the fitness; coarse_voxel: for the coarse
+    pass; score_points: scan points the hypotheses are ranked with; max_range: scan points
+    farther are dropped; axial_offsets: the hypotheses along the axis from each prior;
+    flip_yaw: also try each prior turned by 180 deg; coarse_hypotheses: the best distinct
+    hypotheses by the distance field that get the coarse ICP pass (``coarse_iterations`` steps
+    at most); icp_hypotheses: at most this many of them, re-ranked, get the fine pass;
+    runner_up_margin: once a pose is localised, a distinct runner-up is refined too (to check
+    for ambiguity) only if its share of scan points within ``inlier`` of the map (distance
+    field, after the coarse pass) is within this of the best's; inlier: a scan point within it of the
+    map counts for the fitness; min_confidence: localised at or above (0.7: right poses on the
+    held-out drive and the mine map score 0.78-0.89, the wrong ones seen there up to 0.55);
+    ambiguity: a runner-up farther than this from the best (or turned by more than
+    ``ambiguity_yaw`` rad) and within ``ambiguity_margin`` of its fitness makes the result
+    ambiguous.
     """
 
     voxel: float = 0.35
+    coarse_voxel: float = 1.0
+    score_points: int = 300
     max_range: float = 30.0
     axial_offsets: tuple = (0.0, -1.0, 1.0, -2.0, 2.0)
+    flip_yaw: bool = False
+    coarse_hypotheses: int = 3
+    coarse_iterations: int = 8
     icp_hypotheses: int = 2
+    runner_up_margin: float = 0.15
     inlier: float = 0.2
     min_confidence: float = 0.7
     ambiguity: float = 1.0
+    ambiguity_yaw: float = 0.3
     ambiguity_margin: float = 0.05
 
     def validate(self) -> None:
         """Positive sizes, at least one hypothesis, confidence in (0, 1)."""
-        if not (self.voxel > 0 and self.max_range > 1 and self.icp_hypotheses >= 1 and self.inlier > 0
+        if not (self.voxel > 0 and self.coarse_voxel >= self.voxel and self.score_points >= 20
+                and self.max_range > 1 and self.icp_hypotheses >= 1 and self.inlier > 0
                 and 0 < self.min_confidence < 1 and len(self.axial_offsets) >= 1):
             raise BadInput("RefineConfig", f"need positive sizes and 0 < min_confidence < 1, got {self}")
 
@@ -73,11 +93,43 @@ def _axis(reloc_map, pose) -> np.ndarray:
 
 
 def _downsample(points: np.ndarray, voxel: float, max_range: float) -> np.ndarray:
+    """The first point of each ``voxel`` m cell within ``max_range`` m (in input order)."""
     p = np.asarray(points, np.float64)
-    p = p[np.linalg.norm(p, axis=1) < max_range]
-    key = np.floor(p / voxel).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
+    p = p[np.einsum("ij,ij->i", p, p) < max_range ** 2]
+    k = np.floor(p / voxel).astype(np.int64) + 2 ** 20  # one int64 key per cell: 21 bits per axis
+    key = (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
+    _, first = np.unique(key, return_index=True)
     return p[np.sort(first)]
+
+
+def _hypotheses(reloc_map, priors: list, config: RefineConfig) -> np.ndarray:
+    """(H, 4) hypotheses: each prior moved by the axial offsets (and turned by pi with flip_yaw)."""
+    hyps = []
+    for prior in priors:
+        prior = np.asarray(prior, float)
+        ax = _axis(reloc_map, prior)
+        for off in config.axial_offsets:
+            for turn in ((0.0, math.pi) if config.flip_yaw else (0.0,)):
+                h = prior.copy()
+                h[:2] += off * ax
+                h[3] = (h[3] + turn + math.pi) % (2 * math.pi) - math.pi
+                hyps.append(h)
+    return np.asarray(hyps)
+
+
+def _score(field, pts: np.ndarray, hyps: np.ndarray, inlier: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean truncated distance [m] and share within ``inlier`` of ``pts`` at each hypothesis."""
+    c, s = np.cos(hyps[:, 3]), np.sin(hyps[:, 3])
+    x = c[:, None] * pts[None, :, 0] - s[:, None] * pts[None, :, 1] + hyps[:, 0, None]
+    y = s[:, None] * pts[None, :, 0] + c[:, None] * pts[None, :, 1] + hyps[:, 1, None]
+    z = np.broadcast_to(pts[None, :, 2], x.shape) + hyps[:, 2, None]
+    d = field.query(np.stack([x, y, z], -1))
+    return d.mean(axis=1), (d <= inlier).mean(axis=1)
+
+
+def _distinct(a: np.ndarray, b: np.ndarray, dist: float, dyaw: float) -> bool:
+    turn = abs((a[3] - b[3] + math.pi) % (2 * math.pi) - math.pi)
+    return bool(np.hypot(*(a[:2] - b[:2])) > dist or turn > dyaw)
 
 
 def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
@@ -89,39 +141,55 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
     if len(src) < 50:
         raise BadInput("scan", f"only {len(src)} points within {config.max_range} m after a "
                                f"{config.voxel} m voxel grid; need 50")
+    sparse = _downsample(points, config.coarse_voxel, config.max_range)
+    if len(sparse) < 20:
+        sparse = src
+    sub = src[np.linspace(0, len(src) - 1, min(config.score_points, len(src))).astype(np.int64)]
     target = reloc_map.target
-    hyps = []
-    for prior in priors:
-        ax = _axis(reloc_map, prior)
-        for off in config.axial_offsets:
-            h = np.array(prior, float)
-            h[:2] += off * ax
-            hyps.append(h)
-    scores = []
-    for h in hyps:
-        T = _T(h)
-        d, _ = target.tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=1.0)
-        scores.append(np.minimum(d, 1.0).mean())
-    order = np.argsort(scores)
-    chosen = []
+    hyps = _hypotheses(reloc_map, priors, config)
+    score, share = _score(reloc_map.distance_field, sub, hyps, config.inlier)
+    order = np.argsort(score, kind="stable")
+    chosen: list[int] = []
     for i in order:
-        if all(np.linalg.norm(hyps[i][:2] - hyps[j][:2]) > 0.5 for j in chosen):
-            chosen.append(i)
-        if len(chosen) == config.icp_hypotheses:
+        if all(_distinct(hyps[i], hyps[j], 1.0, 0.5) for j in chosen):
+            chosen.append(int(i))
+        if len(chosen) == config.coarse_hypotheses:
             break
-    coarse = IcpConfig(max_iterations=12, max_correspondence=1.0, tolerance=1e-3, huber=0.05)
-    fine = IcpConfig(max_iterations=15, max_correspondence=0.3, tolerance=1e-4, huber=0.02)
-    results = []
+    coarse = IcpConfig(max_iterations=config.coarse_iterations, max_correspondence=1.0, tolerance=2e-3, huber=0.05)
+    fine = IcpConfig(max_iterations=10, max_correspondence=0.3, tolerance=1e-4, huber=0.02)
+    # coarse pass on the sparse scan for each chosen hypothesis, then re-ranked by the distance field
+    coarse_poses = []
     for i in chosen:
         try:
-            r1 = point_to_plane_icp(src, target, _T(hyps[i]), coarse)
-            r2 = point_to_plane_icp(src, target, r1.T, fine)
+            r1 = point_to_plane_icp(sparse, reloc_map.coarse_target, _T(hyps[i]), coarse)
+        except BadInput:
+            continue
+        coarse_poses.append(np.r_[r1.T[:3, 3], math.atan2(r1.T[1, 0], r1.T[0, 0])])
+    if not coarse_poses:
+        p = hyps[order[0]]
+        return RelocPose(*map(float, p), confidence=0.0, localised=False, method=method,
+                         reason="ICP found no overlap between the scan and the map near any prior")
+    coarse_poses = np.asarray(coarse_poses)
+    cscore, cshare = _score(reloc_map.distance_field, sub, coarse_poses, config.inlier)
+    corder = np.argsort(cscore, kind="stable")
+    results = []
+    for i in corder:
+        h = coarse_poses[i]
+        if any(not _distinct(h, np.r_[r.T[:3, 3], math.atan2(r.T[1, 0], r.T[0, 0])], 0.5, 0.1)
+               for _, r in results):
+            continue  # converged where a refined one already is
+        if results and max(_confidence(f, r) for f, r in results) >= config.min_confidence \
+                and cshare[i] < cshare[corder[0]] - config.runner_up_margin:
+            break  # a pose is localised and the next ranks far behind: nothing ambiguous
+        if len(results) == config.icp_hypotheses:
+            break
+        try:
+            r2 = point_to_plane_icp(src, target, _T(h), fine)
         except BadInput:
             continue
         T = r2.T
         d, _ = reloc_map.tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=config.inlier)
-        fitness = float(np.isfinite(d).mean())
-        results.append((fitness, r2))
+        results.append((float(np.isfinite(d).mean()), r2))
     if not results:
         p = hyps[order[0]]
         return RelocPose(*map(float, p), confidence=0.0, localised=False, method=method,
@@ -130,16 +198,19 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
     fitness, best = results[0]
     T = best.T
     yaw = math.atan2(T[1, 0], T[0, 0])
-    conf = fitness * max(0.0, 1.0 - best.rmse / 0.15)
+    conf = _confidence(fitness, best)
     reason = ""
-    if len(results) > 1:
-        f2, r2 = results[1]
-        if np.linalg.norm(r2.T[:2, 3] - T[:2, 3]) > config.ambiguity and fitness - f2 < config.ambiguity_margin:
+    ax = _axis(reloc_map, [T[0, 3], T[1, 3], T[2, 3], yaw])
+    for f2, r2 in results[1:]:
+        other = np.r_[r2.T[:3, 3], math.atan2(r2.T[1, 0], r2.T[0, 0])]
+        # a runner-up that ICP left at its prior along the axis (degenerate there) is the flank of
+        # a weakly constrained stretch, not a second minimum: it makes nothing ambiguous
+        if _distinct(other, np.r_[T[:3, 3], yaw], config.ambiguity, config.ambiguity_yaw) \
+                and fitness - f2 < config.ambiguity_margin and not _axis_degenerate(r2, ax):
             conf *= max(0.0, fitness - f2) / config.ambiguity_margin
             reason = f"ambiguous: a pose {np.linalg.norm(r2.T[:2, 3] - T[:2, 3]):.1f} m away fits as well"
-    ax = _axis(reloc_map, [T[0, 3], T[1, 3], T[2, 3], yaw])
-    if best.is_degenerate and len(best.degenerate_translation) and \
-            np.max(np.abs(best.degenerate_translation[:, :2] @ ax)) > 0.7:
+            break
+    if _axis_degenerate(best, ax):
         reason = reason or "degenerate: the scan does not constrain the position along the tunnel axis"
         conf *= 0.5
     conf = float(min(1.0, max(0.0, conf)))
@@ -148,3 +219,14 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
         reason = f"poor fit: {fitness:.0%} of the scan within {config.inlier} m of the map, rmse {best.rmse:.3f} m"
     return RelocPose(float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), yaw, conf, localised, method,
                      rmse=float(best.rmse), fitness=fitness, reason=reason)
+
+
+def _axis_degenerate(result, ax: np.ndarray) -> bool:
+    """Whether ICP reports a degenerate translation along the tunnel axis ``ax`` (unit xy)."""
+    return bool(result.is_degenerate and len(result.degenerate_translation)
+                and np.max(np.abs(result.degenerate_translation[:, :2] @ ax)) > 0.7)
+
+
+def _confidence(fitness: float, result) -> float:
+    """Confidence before the ambiguity and degeneracy checks: fitness x (1 - rmse / 0.15 m)."""
+    return fitness * max(0.0, 1.0 - result.rmse / 0.15)

@@ -9,9 +9,11 @@ from perception.reloc.refine import RefineConfig, refine_pose
 
 __all__ = ["relocalize"]
 
+SHORTLIST, SEPARATION = None, 2.0
+
 
 def relocalize(points: np.ndarray, reloc_map, regressor=None, intensity: np.ndarray | None = None,
-               config: RefineConfig | None = None, retrieval_k: int = 4) -> RelocPose:
+               config: RefineConfig | None = None, retrieval_k: int = 10) -> RelocPose:
     """Pose of the LiDAR that took ``points`` (N, 3, sensor frame) in ``reloc_map``.
 
     With a ``PoseRegressor`` its pose is the prior (method "regressor+icp"); without one the
@@ -33,7 +35,10 @@ def relocalize(points: np.ndarray, reloc_map, regressor=None, intensity: np.ndar
     return _retrieval(points, reloc_map, config, retrieval_k)
 
 
+RETRIEVAL = {"axial_offsets": (0.0, -1.0, 1.0), "flip_yaw": False, "coarse_hypotheses": 4, "icp_hypotheses": 3}
+
+
 def _retrieval(points, reloc_map, config: RefineConfig, retrieval_k: int) -> RelocPose:
-    priors = [p for p, _ in reloc_map.index.query(points, k=retrieval_k)]
-    cfg = RefineConfig(**{**config.__dict__, "icp_hypotheses": max(config.icp_hypotheses, retrieval_k)})
+    priors = [p for p, _ in reloc_map.index.query(points, k=retrieval_k, shortlist=SHORTLIST, separation=SEPARATION)]
+    cfg = RefineConfig(**{**config.__dict__, **RETRIEVAL})
     return refine_pose(points, reloc_map, priors, "retrieval+icp", cfg)

@@ -11,6 +11,7 @@ map points within range that the LiDAR's vertical field of view (+-15 deg) would
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -52,6 +53,11 @@ class ScanContextIndex:
     descriptors: np.ndarray
     tree: cKDTree
 
+    @cached_property
+    def spectra(self) -> np.ndarray:
+        """FFT over sectors of the unit-column descriptors (computed once, not per query)."""
+        return np.fft.rfft(_unit_columns(self.descriptors), axis=2)
+
     @classmethod
     def build(cls, reloc_map, fov_deg: float = 15.0) -> ScanContextIndex:
         """One descriptor per candidate of ``reloc_map`` from the map points it would see."""
@@ -69,24 +75,36 @@ class ScanContextIndex:
         D = np.stack(descs)
         return cls(cand, D, cKDTree(D.mean(axis=2)))
 
-    def query(self, points: np.ndarray, k: int = 3, shortlist: int = 60,
+    def query(self, points: np.ndarray, k: int = 3, shortlist: int | None = 60,
               separation: float = 3.0) -> list[tuple[np.ndarray, float]]:
         """The ``k`` best candidate poses [x, y, z, yaw] with their distance (0 best .. 1).
 
-        They lie at least ``separation`` m apart: a tunnel seen backwards looks alike, and the
-        runners-up must not all be neighbours of one wrong place.
+        ``shortlist``: candidates whose ring keys are nearest are ranked by the column-shift
+        distance (None: all of them; on the long tunnel the ring keys alone lose the right place
+        for 2 scans in 30, the full ranking has it among the first 8 for all). They lie at least
+        ``separation`` m apart: a tunnel seen backwards looks alike, and the runners-up must not
+        all be neighbours of one wrong place. The yaw is the best column shift refined by a
+        parabola through the correlation at the shifts beside it (below one 6 deg sector).
         """
         d = scan_context(points)
-        n = min(shortlist, len(self.poses))
-        _, idx = self.tree.query(d.mean(axis=1), n)
-        idx = np.atleast_1d(idx)
+        if shortlist is None or shortlist >= len(self.poses):
+            idx = np.arange(len(self.poses))
+        else:
+            _, idx = self.tree.query(d.mean(axis=1), shortlist)
+            idx = np.atleast_1d(idx)
         Q = _unit_columns(d)
         valid = max(1, int((np.linalg.norm(d, axis=0) > 0).sum()))
-        C = _unit_columns(self.descriptors[idx])  # (n, rings, sectors)
+        F = self.spectra[idx]  # (n, rings, sectors // 2 + 1)
         # circular cross-correlation over sectors, summed over rings, via the FFT
-        corr = np.fft.irfft(np.fft.rfft(Q, axis=1)[None].conj() * np.fft.rfft(C, axis=2), n=d.shape[1], axis=2)
-        score = corr.sum(axis=1) / valid  # (n, shifts): column match when C is shifted by -s
+        # (summed over rings before the inverse FFT: it is linear)
+        score = np.fft.irfft(np.einsum("rk,nrk->nk", np.fft.rfft(Q, axis=1).conj(), F), n=d.shape[1],
+                             axis=1) / valid  # (n, shifts): column match when C is shifted by -s
         best_shift = score.argmax(axis=1)
+        rows = np.arange(len(idx))
+        S = score.shape[1]
+        a, b, c = score[rows, (best_shift - 1) % S], score[rows, best_shift], score[rows, (best_shift + 1) % S]
+        den = a - 2 * b + c
+        frac = np.where(den < -1e-12, 0.5 * (a - c) / np.where(den < -1e-12, den, -1.0), 0.0)
         dist = 1.0 - score.max(axis=1)
         out = []
         for o in np.argsort(dist):
@@ -95,7 +113,7 @@ class ScanContextIndex:
             pose = self.poses[idx[o]].copy()
             if any(np.hypot(*(pose[:2] - p[:2])) < separation for p, _ in out):
                 continue
-            yaw = best_shift[o] * 2 * np.pi / d.shape[1]
+            yaw = (best_shift[o] + np.clip(frac[o], -0.5, 0.5)) * 2 * np.pi / d.shape[1]
             pose[3] = (yaw + np.pi) % (2 * np.pi) - np.pi
             out.append((pose, float(dist[o])))
         return out
