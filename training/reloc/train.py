@@ -25,9 +25,27 @@ __all__ = ["export_onnx", "main", "train"]
 MODELS = Path(__file__).resolve().parents[2] / "perception" / "models"
 
 
+def _validate(model, source, val: tuple) -> float:
+    """Median xy error [m] of ``model`` on the validation scans ``val`` = (inputs, poses)."""
+    torch = require_torch()
+    model.eval()
+    with torch.no_grad():
+        pred = np.concatenate([model(torch.from_numpy(val[0][i:i + 8])).numpy() for i in range(0, len(val[0]), 8)])
+    model.train()
+    return float(np.median(np.hypot(*(pred[:, :2] - val[1][:, :2]).T)))
+
+
 def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1e-3, decay: float = 2e-4,
-          widths=(8, 12, 24, 32, 48, 64), minutes: float | None = None, log=print):
+          widths=(8, 12, 24, 32, 48, 64), minutes: float | None = None, log=print,
+          checkpoint: Path | None = None, checkpoint_every: int = 200, validation: int = 0):
     """Train a ``RelocNet`` on ``source`` for ``steps`` steps or until ``minutes`` have passed.
+
+    ``checkpoint``: a file the model, optimiser and step are saved to every ``checkpoint_every``
+    steps and at the end; if it exists, training resumes from it (same seeds per step, so a
+    resumed run sees the scans an uninterrupted one would). ``validation``: that many scans at
+    validation seeds (800 and 800_000 + k: neither training nor the bench's held-out drive) are
+    scored every ``checkpoint_every`` steps; the returned model is the checkpoint with the lowest
+    validation median error (the last one without validation).
 
     Returns (model, loss history).
     """
@@ -42,10 +60,39 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
     model = RelocNet(tuple(center), tuple(scale), widths=widths)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda it: 1.0 / (1.0 + decay * it))
-    hist = []
+    hist, vals, start, best = [], [], 0, None
+    checkpoint = None if checkpoint is None else Path(checkpoint)
+    if checkpoint is not None and checkpoint.is_file():
+        st = torch.load(checkpoint, weights_only=False)
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
+        sched.load_state_dict(st["sched"])
+        hist, vals, start, best = st["hist"], st["vals"], st["step"], st["best"]
+        log(f"resumed from {checkpoint} at step {start}")
+    val = None
+    if validation:
+        vp = source.poses(validation, 800)
+        val = (batch(source, vp, 800_000), vp.astype(np.float32))
+
+    def save(step: int) -> None:
+        nonlocal best
+        if val is not None:
+            vals.append((step, _validate(model, source, val)))
+            log(f"step {step} validation median {vals[-1][1]:.3f} m")
+            if best is None or vals[-1][1] <= best["val"]:
+                best = {"val": vals[-1][1], "step": step,
+                        "model": {k: v.clone() for k, v in model.state_dict().items()}}
+        if checkpoint is not None:
+            checkpoint.parent.mkdir(parents=True, exist_ok=True)
+            tmp = checkpoint.with_suffix(".tmp")
+            torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                        "hist": hist, "vals": vals, "step": step, "best": best}, tmp)
+            tmp.replace(checkpoint)
+
     t0 = time.time()
     model.train()
-    for step in range(steps):
+    step = start
+    for step in range(start, steps):
         poses = source.poses(batch_size, (seed, step))
         x = torch.from_numpy(batch(source, poses, seed * 1_000_003 + step))
         y = torch.from_numpy(poses.astype(np.float32))
@@ -58,9 +105,18 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
         out_of_time = minutes is not None and time.time() - t0 > 60 * minutes
         if step % 25 == 0 or step == steps - 1 or out_of_time:
             log(f"step {step}/{steps} loss {np.mean(hist[-25:]):.4f} ({time.time() - t0:.0f} s)")
+        if (step + 1) % checkpoint_every == 0 and (val is not None or checkpoint is not None):
+            save(step + 1)
         if out_of_time:
             break
+    if (val is not None or checkpoint is not None) and len(hist) > start and (not vals or vals[-1][0] != len(hist)):
+        save(len(hist))
+    if best is not None:
+        model.load_state_dict(best["model"])
+        log(f"kept the checkpoint of step {best['step']} (validation median {best['val']:.3f} m)")
     model.eval()
+    model.validation = vals
+    model.best_step = None if best is None else best["step"]
     return model, hist
 
 
@@ -82,7 +138,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (1: the machine is shared)")
+    ap.add_argument("--checkpoint", type=Path, default=None, help="save here every 200 steps; resume if it exists")
+    ap.add_argument("--validation", type=int, default=32, help="validation scans (seed 800), scored per checkpoint")
     ap.add_argument("--minutes", type=float, default=None, help="stop training after this many minutes")
     ap.add_argument("--out", type=Path, default=MODELS)
     ap.add_argument("--name", default="reloc_long_tunnel")
@@ -98,7 +156,8 @@ def main(argv=None) -> int:
     rmap = RelocMap(P, I)
     src = SimSource(tunnel)
     t0 = time.time()
-    model, hist = train(src, a.steps, a.batch, a.seed, minutes=a.minutes)
+    model, hist = train(src, a.steps, a.batch, a.seed, minutes=a.minutes, checkpoint=a.checkpoint,
+                        validation=a.validation)
     minutes = (time.time() - t0) / 60
     onnx_path = a.out / f"{a.name}.onnx"
     sha = export_onnx(model, onnx_path)
@@ -109,8 +168,11 @@ def main(argv=None) -> int:
             "training": {"steps": len(hist), "max_steps": a.steps, "minutes_budget": a.minutes, "batch": a.batch,
                          "seed": a.seed, "scans": len(hist) * a.batch,
                          "minutes": round(minutes, 1), "threads": a.threads, "final_loss": float(np.mean(hist[-50:])),
+                         "validation_median_m": [[int(k), round(v, 3)] for k, v in model.validation],
+                         "kept_step": model.best_step,
                          "command": f"python -m training.reloc.train --steps {a.steps} --batch {a.batch} "
-                                    f"--seed {a.seed}" + (f" --minutes {a.minutes}" if a.minutes else "")},
+                                    f"--seed {a.seed} --threads {a.threads} --validation {a.validation}"
+                                    + (f" --minutes {a.minutes}" if a.minutes else "")},
             "widths": list(model.widths), "sha256": sha, "bytes": onnx_path.stat().st_size}
     (a.out / f"{a.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
     print(json.dumps(meta, indent=1))
