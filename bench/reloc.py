@@ -25,7 +25,7 @@ import numpy as np
 
 from perception.reloc import PoseRegressor, RelocMap, cut_scan, find_model, refine_pose
 from perception.reloc.refine import RefineConfig
-from perception.reloc.relocalize import relocalize
+from perception.reloc.relocalize import SHORTLIST, relocalize
 from sim.long_tunnel import LongTunnel, drive_poses
 
 REAL_MAP = Path(__file__).resolve().parents[2] / "shared/data/real/mine_pcr_jinchuan/2025-04-21-11-04-46.pcd"
@@ -67,14 +67,14 @@ def run_sim(n: int, log=print) -> dict:
     tunnel = LongTunnel()
     P, I = tunnel.build_map()
     rmap = RelocMap(P, I)
-    rmap.target, rmap.index  # noqa: B018 (built once, outside the timings)
+    rmap.target, rmap.coarse_target, rmap.index, rmap.distance_field  # noqa: B018 (built once, not timed)
     model = find_model(rmap)
     reg = PoseRegressor(model) if model else None
     poses = drive_poses(tunnel.config, n, seed=900)
     res = {"retrieval": [], "retrieval+icp": [], "regressor": [], "regressor+icp": [], "relocalize": []}
     for k, truth in enumerate(poses):
         sc = tunnel.scan_at(truth, seed=900_000 + k)
-        q, ms = timed(lambda sc=sc: rmap.index.query(sc.points, k=1)[0][0])
+        q, ms = timed(lambda sc=sc: rmap.index.query(sc.points, k=1, shortlist=SHORTLIST)[0][0])
         res["retrieval"].append(dict(zip(("err_m", "err_deg"), errors(q, truth), strict=True), ms=ms,
                                      cpu_ms=CPU_MS[-1]))
         r, ms = timed(lambda sc=sc: relocalize(sc.points, rmap))
@@ -100,7 +100,7 @@ def run_sim(n: int, log=print) -> dict:
 
 def run_real(n: int, log=print) -> dict:
     rmap = RelocMap.load(REAL_MAP)
-    rmap.target, rmap.index  # noqa: B018
+    rmap.target, rmap.coarse_target, rmap.index, rmap.distance_field  # noqa: B018
     rng = np.random.default_rng(4242)
     cand = rmap.candidates
     rows = []

@@ -32,7 +32,8 @@ class RefineConfig:
 
     voxel: scan downsampling for the fine ICP pass and the fitness; coarse_voxel: for the coarse
     pass; score_points: scan points the hypotheses are ranked with; max_range: scan points
-    farther are dropped; axial_offsets: the hypotheses along the axis from each prior;
+    farther are dropped; axial_offsets, lateral_offsets: the hypotheses along and across the axis
+    from each prior;
     flip_yaw: also try each prior turned by 180 deg; coarse_hypotheses: the best distinct
     hypotheses by the distance field that get the coarse ICP pass (``coarse_iterations`` steps
     at most); icp_hypotheses: at most this many of them, re-ranked, get the fine pass;
@@ -51,6 +52,7 @@ class RefineConfig:
     score_points: int = 300
     max_range: float = 30.0
     axial_offsets: tuple = (0.0, -1.0, 1.0, -2.0, 2.0)
+    lateral_offsets: tuple = (0.0,)
     flip_yaw: bool = False
     coarse_hypotheses: int = 3
     coarse_iterations: int = 8
@@ -66,7 +68,7 @@ class RefineConfig:
         """Positive sizes, at least one hypothesis, confidence in (0, 1)."""
         if not (self.voxel > 0 and self.coarse_voxel >= self.voxel and self.score_points >= 20
                 and self.max_range > 1 and self.icp_hypotheses >= 1 and self.inlier > 0
-                and 0 < self.min_confidence < 1 and len(self.axial_offsets) >= 1):
+                and 0 < self.min_confidence < 1 and len(self.axial_offsets) >= 1 and len(self.lateral_offsets) >= 1):
             raise BadInput("RefineConfig", f"need positive sizes and 0 < min_confidence < 1, got {self}")
 
     def __post_init__(self) -> None:
@@ -102,19 +104,25 @@ def _downsample(points: np.ndarray, voxel: float, max_range: float) -> np.ndarra
     return p[np.sort(first)]
 
 
-def _hypotheses(reloc_map, priors: list, config: RefineConfig) -> np.ndarray:
-    """(H, 4) hypotheses: each prior moved by the axial offsets (and turned by pi with flip_yaw)."""
-    hyps = []
-    for prior in priors:
+def _hypotheses(reloc_map, priors: list, config: RefineConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(H, 4) hypotheses and (H,) the index of the prior each comes from.
+
+    Each prior is moved by the axial and lateral offsets (and turned by pi with flip_yaw).
+    """
+    hyps, owner = [], []
+    for k, prior in enumerate(priors):
         prior = np.asarray(prior, float)
         ax = _axis(reloc_map, prior)
+        side = np.array([-ax[1], ax[0]])
         for off in config.axial_offsets:
-            for turn in ((0.0, math.pi) if config.flip_yaw else (0.0,)):
-                h = prior.copy()
-                h[:2] += off * ax
-                h[3] = (h[3] + turn + math.pi) % (2 * math.pi) - math.pi
-                hyps.append(h)
-    return np.asarray(hyps)
+            for lat in config.lateral_offsets:
+                for turn in ((0.0, math.pi) if config.flip_yaw else (0.0,)):
+                    h = prior.copy()
+                    h[:2] += off * ax + lat * side
+                    h[3] = (h[3] + turn + math.pi) % (2 * math.pi) - math.pi
+                    hyps.append(h)
+                    owner.append(k)
+    return np.asarray(hyps), np.asarray(owner)
 
 
 def _score(field, pts: np.ndarray, hyps: np.ndarray, inlier: float) -> tuple[np.ndarray, np.ndarray]:
@@ -146,10 +154,12 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
         sparse = src
     sub = src[np.linspace(0, len(src) - 1, min(config.score_points, len(src))).astype(np.int64)]
     target = reloc_map.target
-    hyps = _hypotheses(reloc_map, priors, config)
+    hyps, owner = _hypotheses(reloc_map, priors, config)
     score, share = _score(reloc_map.distance_field, sub, hyps, config.inlier)
     order = np.argsort(score, kind="stable")
-    chosen: list[int] = []
+    # the first prior is the best by its own measure (the regressor's, Scan Context's best match):
+    # its best hypothesis is always refined, whatever the distance field says of an unrefined pose
+    chosen: list[int] = [int(order[owner[order] == 0][0])]
     for i in order:
         if all(_distinct(hyps[i], hyps[j], 1.0, 0.5) for j in chosen):
             chosen.append(int(i))

@@ -35,7 +35,8 @@ def relocalize(points: np.ndarray, reloc_map, regressor=None, intensity: np.ndar
     return _retrieval(points, reloc_map, config, retrieval_k)
 
 
-RETRIEVAL = {"axial_offsets": (0.0, -1.0, 1.0), "flip_yaw": False, "coarse_hypotheses": 4, "icp_hypotheses": 3}
+RETRIEVAL = {"axial_offsets": (0.0, -1.0, 1.0), "lateral_offsets": (0.0, -0.5, 0.5), "flip_yaw": False,
+             "coarse_hypotheses": 4, "icp_hypotheses": 3}  # RefineConfig fields for the retrieval candidates
 
 
 def _retrieval(points, reloc_map, config: RefineConfig, retrieval_k: int) -> RelocPose:

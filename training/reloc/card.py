@@ -50,6 +50,12 @@ def card_text(meta: dict, bench: dict | None) -> str:
         "- Loss: Huber terms of eq. 2 and 3 (lambda 0.5 on z, beta 20 m/rad on yaw, delta 1). Adam, lr 1e-3,",
         "  inverse-time decay 2e-4 per step, batch 16 (as the seed).",
         f"- Final training loss (mean of the last steps): {t['final_loss']:.3f}.",
+    ]
+    if t.get("validation_median_m"):
+        v = ", ".join(f"{k}: {m:.2f}" for k, m in t["validation_median_m"])
+        lines += [f"- Validation (32 scans, pose seed 800, noise seeds (800000, k)), median xy error [m] by step: {v};",
+                  f"  the exported weights are those of step {t['kept_step']}."]
+    lines += [
         "",
         "## Size",
         f"- `{meta['model']}.onnx`: {meta['bytes'] / 2**20:.2f} MiB, sha256 `{meta['sha256']}`.",
