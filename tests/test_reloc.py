@@ -243,3 +243,15 @@ def test_scan_context_yaw_is_finer_than_a_sector(short):
         pose, _ = rmap.index.query(tunnel.scan_at(truth, seed=55_000 + k).points, k=1, shortlist=None)[0]
         errs.append(abs(math.degrees((pose[3] - truth[3] + math.pi) % (2 * math.pi) - math.pi)))
     assert np.median(errs) < 0.7, errs  # the 6 deg sectors alone: a median near 1.5 deg
+
+
+def test_a_featureless_stretch_is_not_localised_rather_than_wrong():
+    plain = LongTunnel(LongTunnelConfig(length=60.0, sections=((0.0, 7.0, 3.2),), niches=(), passages=(),
+                                        equipment=(), duct_end=0.0, relief=0.0, lamp_spacing=1000.0))
+    P, I = plain.build_map()
+    rmap = RelocMap(P, I)
+    for k, x in enumerate((24.0, 33.0)):
+        truth = [x, 0.3, 2.0, math.radians(4.0)]
+        r = relocalize(plain.scan_at(truth, seed=40 + k).points, rmap)
+        assert not r.localised, r  # the scan cannot tell where along the tunnel it is
+        assert r.reason.startswith(("degenerate", "ambiguous", "poor fit")) and r.confidence < 0.7
