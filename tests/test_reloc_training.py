@@ -82,3 +82,24 @@ def test_cli_train_reloc_makes_the_map_use_its_model(tmp_path, capsys):
     assert pose["method"] == "regressor+icp" or "regressor prior rejected" in pose["method"]
     assert "falling back" not in capsys.readouterr().err
     assert main(["train-reloc", "--map", str(tmp_path / "map.pcd"), "--steps", "0"]) == 2
+
+
+def test_training_resumes_from_its_checkpoint_and_keeps_the_best_validation(tmp_path):
+    from sim.long_tunnel import LongTunnel
+    from training.reloc.data import SimSource
+    from training.reloc.train import train
+
+    src = SimSource(LongTunnel(SHORT))
+    ck = tmp_path / "ck.pt"
+    _, h1 = train(src, steps=1, batch_size=1, seed=3, log=lambda s: None, checkpoint=ck, checkpoint_every=1,
+                  validation=1)
+    assert ck.is_file() and len(h1) == 1
+    model, h2 = train(src, steps=2, batch_size=1, seed=3, lr=5e-4, log=lambda s: None, checkpoint=ck,
+                      checkpoint_every=1, validation=1)
+    assert len(h2) == 2 and h2[:1] == h1  # the first step comes from the checkpoint, not again
+    steps = [k for k, _ in model.validation]
+    assert steps == [1, 2]
+    best = min(model.validation, key=lambda kv: kv[1])
+    assert model.best_step == best[0]
+    st = torch.load(ck, weights_only=False)
+    assert st["step"] == 2 and st["lr"] == 5e-4 and st["seconds"] > 0

@@ -60,7 +60,7 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
     model = RelocNet(tuple(center), tuple(scale), widths=widths)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda it: 1.0 / (1.0 + decay * it))
-    hist, vals, start, best = [], [], 0, None
+    hist, vals, start, best, before = [], [], 0, None, 0.0
     checkpoint = None if checkpoint is None else Path(checkpoint)
     if checkpoint is not None and checkpoint.is_file():
         st = torch.load(checkpoint, weights_only=False)
@@ -68,7 +68,12 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
         opt.load_state_dict(st["opt"])
         sched.load_state_dict(st["sched"])
         hist, vals, start, best = st["hist"], st["vals"], st["step"], st["best"]
-        log(f"resumed from {checkpoint} at step {start}")
+        before = st.get("seconds", 0.0)
+        if lr != st.get("lr", 1e-3):  # a resumed run with another base rate continues the decay from there
+            sched.base_lrs = [lr for _ in sched.base_lrs]
+            for g in opt.param_groups:
+                g["lr"] = lr / (1.0 + decay * sched.last_epoch)
+        log(f"resumed from {checkpoint} at step {start} (base lr {lr:g})")
     val = None
     if validation:
         vp = source.poses(validation, 800)
@@ -86,7 +91,8 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
             checkpoint.parent.mkdir(parents=True, exist_ok=True)
             tmp = checkpoint.with_suffix(".tmp")
             torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                        "hist": hist, "vals": vals, "step": step, "best": best}, tmp)
+                        "hist": hist, "vals": vals, "step": step, "best": best, "lr": lr,
+                        "seconds": before + time.time() - t0}, tmp)
             tmp.replace(checkpoint)
 
     t0 = time.time()
@@ -116,6 +122,7 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
         log(f"kept the checkpoint of step {best['step']} (validation median {best['val']:.3f} m)")
     model.eval()
     model.validation = vals
+    model.train_seconds = before + time.time() - t0  # over all resumed runs
     model.best_step = None if best is None else best["step"]
     return model, hist
 
@@ -142,6 +149,8 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", type=Path, default=None, help="save here every 200 steps; resume if it exists")
     ap.add_argument("--validation", type=int, default=32, help="validation scans (seed 800), scored per checkpoint")
     ap.add_argument("--minutes", type=float, default=None, help="stop training after this many minutes")
+    ap.add_argument("--lr", type=float, default=1e-3, help="base learning rate (1e-3, the seed's; a resumed run "
+                                                           "may lower it)")
     ap.add_argument("--out", type=Path, default=MODELS)
     ap.add_argument("--name", default="reloc_long_tunnel")
     a = ap.parse_args(argv)
@@ -155,10 +164,9 @@ def main(argv=None) -> int:
     P, I = tunnel.build_map()
     rmap = RelocMap(P, I)
     src = SimSource(tunnel)
-    t0 = time.time()
-    model, hist = train(src, a.steps, a.batch, a.seed, minutes=a.minutes, checkpoint=a.checkpoint,
+    model, hist = train(src, a.steps, a.batch, a.seed, lr=a.lr, minutes=a.minutes, checkpoint=a.checkpoint,
                         validation=a.validation)
-    minutes = (time.time() - t0) / 60
+    minutes = model.train_seconds / 60
     onnx_path = a.out / f"{a.name}.onnx"
     sha = export_onnx(model, onnx_path)
     meta = {"model": a.name, "map_sha256": rmap.sha256, "map": "sim.long_tunnel.LongTunnel().build_map()",
@@ -171,7 +179,7 @@ def main(argv=None) -> int:
                          "validation_median_m": [[int(k), round(v, 3)] for k, v in model.validation],
                          "kept_step": model.best_step,
                          "command": f"python -m training.reloc.train --steps {a.steps} --batch {a.batch} "
-                                    f"--seed {a.seed} --threads {a.threads} --validation {a.validation}"
+                                    f"--seed {a.seed} --threads {a.threads} --validation {a.validation} --lr {a.lr:g}"
                                     + (f" --minutes {a.minutes}" if a.minutes else "")},
             "widths": list(model.widths), "sha256": sha, "bytes": onnx_path.stat().st_size}
     (a.out / f"{a.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
