@@ -32,8 +32,8 @@ class RefineConfig:
 
     voxel: scan downsampling for the fine ICP pass and the fitness; coarse_voxel: for the coarse
     pass; score_points: scan points the hypotheses are ranked with; max_range: scan points
-    farther are dropped; axial_offsets, lateral_offsets: the hypotheses along and across the axis
-    from each prior;
+    farther are dropped; axial_offsets, lateral_offsets, yaw_offsets [rad]: the hypotheses along
+    and across the axis and turned from each prior;
     flip_yaw: also try each prior turned by 180 deg; coarse_hypotheses: the best distinct
     hypotheses by the distance field that get the coarse ICP pass (``coarse_iterations`` steps
     at most); icp_hypotheses: at most this many of them, re-ranked, get the fine pass;
@@ -51,8 +51,9 @@ class RefineConfig:
     coarse_voxel: float = 1.0
     score_points: int = 300
     max_range: float = 30.0
-    axial_offsets: tuple = (0.0, -1.0, 1.0, -2.0, 2.0)
-    lateral_offsets: tuple = (0.0,)
+    axial_offsets: tuple = (0.0, -1.0, 1.0, -2.0, 2.0, -3.0, 3.0, -4.0, 4.0)  # a regressed prior is metres off
+    lateral_offsets: tuple = (0.0, -0.5, 0.5)
+    yaw_offsets: tuple = (0.0, -0.09, 0.09, -0.18, 0.18)  # and degrees: 5 and 10 deg
     flip_yaw: bool = False
     coarse_hypotheses: int = 3
     coarse_iterations: int = 8
@@ -68,7 +69,8 @@ class RefineConfig:
         """Positive sizes, at least one hypothesis, confidence in (0, 1)."""
         if not (self.voxel > 0 and self.coarse_voxel >= self.voxel and self.score_points >= 20
                 and self.max_range > 1 and self.icp_hypotheses >= 1 and self.inlier > 0
-                and 0 < self.min_confidence < 1 and len(self.axial_offsets) >= 1 and len(self.lateral_offsets) >= 1):
+                and 0 < self.min_confidence < 1 and len(self.axial_offsets) >= 1 and len(self.lateral_offsets) >= 1
+                and len(self.yaw_offsets) >= 1):
             raise BadInput("RefineConfig", f"need positive sizes and 0 < min_confidence < 1, got {self}")
 
     def __post_init__(self) -> None:
@@ -116,7 +118,7 @@ def _hypotheses(reloc_map, priors: list, config: RefineConfig) -> tuple[np.ndarr
         side = np.array([-ax[1], ax[0]])
         for off in config.axial_offsets:
             for lat in config.lateral_offsets:
-                for turn in ((0.0, math.pi) if config.flip_yaw else (0.0,)):
+                for turn in config.yaw_offsets + ((math.pi,) if config.flip_yaw else ()):
                     h = prior.copy()
                     h[:2] += off * ax + lat * side
                     h[3] = (h[3] + turn + math.pi) % (2 * math.pi) - math.pi

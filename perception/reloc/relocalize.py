@@ -35,8 +35,9 @@ def relocalize(points: np.ndarray, reloc_map, regressor=None, intensity: np.ndar
     return _retrieval(points, reloc_map, config, retrieval_k)
 
 
-RETRIEVAL = {"axial_offsets": (0.0, -1.0, 1.0), "lateral_offsets": (0.0, -0.5, 0.5), "flip_yaw": False,
-             "coarse_hypotheses": 4, "icp_hypotheses": 3}  # RefineConfig fields for the retrieval candidates
+# RefineConfig fields for the retrieval candidates (1 m grid, Scan Context's yaw to about a degree)
+RETRIEVAL = {"axial_offsets": (0.0, -1.0, 1.0), "lateral_offsets": (0.0, -0.5, 0.5), "yaw_offsets": (0.0,),
+             "flip_yaw": False, "coarse_hypotheses": 4, "icp_hypotheses": 3}
 
 
 def _retrieval(points, reloc_map, config: RefineConfig, retrieval_k: int) -> RelocPose:
