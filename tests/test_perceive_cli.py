@@ -117,5 +117,5 @@ def test_the_planner_plans_the_perceived_areas(capture, tmp_path):
     assert all(v[k] == 0 for k in ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off"))
     samples = json.loads((tmp_path / "t.json").read_text())["points"]
     spray_on = sum(p["spray_on"] for p in samples)
-    # 6.6 % since the areas run foot to foot (the feet and crown are rougher to aim at); was 3 %
-    assert v["standoff"] + v["angle"] < 0.08 * spray_on
+    # 2.2 % since the scan refinement is cheap and trusted only where it confirms the image
+    assert v["standoff"] + v["angle"] < 0.05 * spray_on

@@ -19,7 +19,7 @@ from perception.camera import Calibration
 from perception.fusion.arch_plane import ArchPlane, arch_scatter, common_normal, fit_arch_plane, flange_plane
 from perception.fusion.clustering import euclidean_clusters
 from perception.fusion.projection import Projection, project_cloud
-from perception.fusion.scan3d import ScanConfig, scan_arches
+from perception.fusion.scan3d import ScanConfig, pca_normals, scan_arches, voxel_grid
 from perception.lines import ArchEdges, LineConfig, box_edges, refine_box
 
 __all__ = ["BayObservation", "CaptureResult", "FusionConfig", "perceive_capture"]
@@ -172,27 +172,26 @@ def _voxels(P: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray, np.ndar
     return inv, cent, counts
 
 
-def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray) -> np.ndarray:
-    """PCA normals of the k nearest points, and each point's step out of its neighbours.
+def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray,
+                      coarse: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+    """PCA normals, and each point's step out of its neighbours' surface.
 
-    Normals are flipped toward ``towards`` (the sensor); the step is the distance [m] from
-    the neighbours' centroid along the normal.
+    The normal of a point is that of its ``coarse`` [m] voxel: PCA of the k nearest coarse
+    voxel centroids (one small Kd-tree, closed-form eigenvectors), flipped toward ``towards``
+    (the sensor); the step is the distance [m] of the point from the plane through those
+    neighbours' mean. A 5 cm voxel grid queried for its 16 nearest took ten times as long for
+    the same normals to a degree (the rings, 10-28 cm apart, set the scale either way).
     """
-    from scipy.spatial import cKDTree
-
-    k = min(k, len(points))
-    _, idx = cKDTree(points).query(points, k=k)
-    nb = points[idx.reshape(len(points), k)]
-    d = nb - nb.mean(axis=1, keepdims=True)
-    cov = np.empty((len(points), 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            cov[:, i, j] = cov[:, j, i] = (d[:, :, i] * d[:, :, j]).sum(axis=1)
-    n = np.linalg.eigh(cov)[1][:, :, 0]
-    flip = np.einsum("ij,ij->i", towards - points, n) < 0
-    n[flip] *= -1
-    step = np.abs(np.einsum("ij,ij->i", points - nb.mean(axis=1), n))
-    return n, step
+    inv, C, _ = voxel_grid(points, coarse)
+    kk = min(k, len(C))
+    if kk < 3:
+        inv, C, kk = np.arange(len(points)), points, min(k, len(points))
+    n, idx = pca_normals(C, kk, towards=towards, return_index=True)
+    mu = C[idx].mean(axis=1)
+    flip = np.einsum("ij,ij->i", towards - points, n[inv]) < 0  # per point: a coarse voxel may straddle
+    n_p = n[inv] * np.where(flip, -1.0, 1.0)[:, None]
+    step = np.abs(np.einsum("ij,ij->i", points - mu[inv], n_p))
+    return n_p, step
 
 
 def _edge_points(edges: ArchEdges, which: int, cfg: FusionConfig, calib: Calibration,
@@ -428,24 +427,18 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
 
     if cfg.refine_scan and bay_lidar:
         t = time.perf_counter()
-        sa = scan_arches(pts, planes, [(i, j) for i, j, *_ in bay_lidar], cfg.scan)
-        if sa is not None:
-            planes = [sa.plane(k, pts) for k in range(len(sa.offsets))]
+        up = np.linalg.inv(T)[:3, :3] @ np.array([0.0, 0.0, 1.0]) if T_frame_lidar is not None else None
+        sa = scan_arches(pts, planes, [(i, j) for i, j, *_ in bay_lidar], cfg.scan, voxel=cfg.voxel,
+                         view=calib.T_lidar_camera[:3, 2], up=up, max_up=cfg.max_up, d_th=cfg.d_th,
+                         min_cluster_share=cfg.min_cluster_share, min_points=cfg.min_bay_points)
+        if isinstance(sa, str):
+            notes.append(f"refinement in the scan not used: {sa}")
+        else:
+            planes = [sa.plane(k) for k in range(len(sa.offsets))]
             if sa.next_arches:
                 notes.append(f"{sa.next_arches} arch(es) beyond the image's found in the scan")
-            kept = []
-            for i, j, idx in sa.bays:
-                got = _cluster(pts, idx, cfg)
-                if isinstance(got, str):
-                    notes.append(f"bay between arches {i} and {j} in the scan: {got}")
-                    continue
-                kept.append((i, j, got[0], len(idx), got[1], got[2]))
+            bay_lidar = [(i, j, raw, ncand, p, n) for i, j, raw, ncand, p, n in sa.bays]
         times["scan"] = time.perf_counter() - t
-        if sa is not None:
-            t = time.perf_counter()
-            up = np.linalg.inv(T)[:3, :3] @ np.array([0.0, 0.0, 1.0]) if T_frame_lidar is not None else None
-            bay_lidar = _with_normals(kept, cfg, up)
-            times["normals"] += time.perf_counter() - t
 
     t = time.perf_counter()
     R, tr = T[:3, :3], T[:3, 3]

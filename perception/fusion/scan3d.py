@@ -1,27 +1,40 @@
 """Arch planes and bays refined in the whole scan, from the image's arches (our step after the seed's).
 
 The image finds the arches and, with the LiDAR points projected between their edges, a first
-plane per arch (``pipeline._arch_planes``). The camera sees a part of the profile only, and on
-oblique views its curved arch edges are the weak link. The LiDAR's rings, on the other hand,
-run round the whole profile, and an arch is a slab of known thickness across the tunnel that
-stands out of the rock. So, in the scan's own frame:
+plane per arch (``pipeline._arch_planes``). The camera sees a part of the profile only; the
+LiDAR's rings run round all of it, and an arch is a slab of known thickness across the tunnel
+that stands out of the rock. So, in the scan's own frame, on one 5 cm voxel grid of the scan
+(built once; every step below works on its centroids, and a bay's points are the scan points
+of its voxels):
 
-1. **Rock reference**: the points between the first planes, away from them by ``exclude`` [m]
-   (surely not arch), as 10 cm voxel centroids with PCA normals.
-2. **Arch hits**: points within ``slab`` [m] of a plane standing ``min_height`` .. ``max_height``
-   out of the nearest rock voxel, along its normal (the inner flange and web stand 0.15-0.25 m
-   out; rock noise a few cm).
+1. **Rock reference**: the voxels farther than ``exclude`` [m] from every first plane (surely not
+   arch), within one spacing beyond the outermost arches, as ``rock_voxel`` centroids with PCA
+   normals of their ``rock_k`` nearest (one Kd-tree, closed-form 3x3 eigenvectors). A voxel of
+   the reference takes its own coarse voxel as its rock; every other voxel (near an arch) the
+   nearest coarse voxel, one tree query for all. Height: along that rock normal.
+2. **Arch hits**: voxels within ``slab`` [m] of a plane standing ``min_height`` .. ``max_height``
+   out of their rock (the inner flange and web stand 0.15-0.25 m out; rock noise a few cm).
 3. **Normal**: one for all arches (they stand parallel): the least eigenvector of the scatter of
    each arch's hits about their mean (a thin slab across the tunnel) plus that of the rock
-   normals (all perpendicular to the tunnel axis).
-4. **Centre**: midway between the 2 % and 98 % quantiles of the hits along the normal (the
-   rings cross the section obliquely and span its width); steps 1-4 run twice.
-5. **Next arch**: one spacing (measured between the refined arches) beyond the outermost ones,
-   a slab with at least ``min_hits`` hits spread over ``min_extent`` [m] of the profile is an arch
-   the camera saw cut by its border, or not at all (the LiDAR sees farther along the tunnel).
-6. **Bays**: every scan point between two adjacent planes, clear of each arch's measured half
-   width by ``margin`` [m]: the bay's rock over the whole profile the rings cover, foot to foot
-   and over the crown; clutter and the floor are left to the clustering and the normal filter.
+   normals (all perpendicular to the tunnel axis). **Centre**: midway between the 2 % and 98 %
+   quantiles of the hits along the normal (the rings cross the section obliquely and span its
+   width); twice.
+4. **Trust**: the scan's plane is used only where it confirms the image's: every refined arch
+   within ``agree`` [m] of its first plane (about a flange width; a first plane farther off may
+   be on the wrong arch, and the scan would then be searched in the wrong place), the normal
+   within ``max_tilt_deg``, and with three or more arches their gaps regular. Otherwise the
+   capture keeps the image's selection.
+5. **Next arch** (frontal views only: the camera axis within ``frontal_deg`` of the arch plane;
+   an oblique view sees rock at grazing angles, whose bumps look like hits): one spacing beyond
+   the outermost arches, ``min_confirm`` hits centred within ``next_tol`` of there confirm an
+   arch the camera saw cut by its border; the rings see its near side face only, so it is
+   placed one measured spacing beyond (its side face would put it half a flange short).
+6. **Bays**: every voxel between two adjacent planes, clear of each arch's measured half width
+   by ``margin`` [m] (or, beside and under a flange, not standing ``rock_height`` out of the
+   rock): the bay's rock over the whole profile the rings cover, foot to foot. The floor (rock
+   normal facing ``up``) is dropped (slivers of flange and web are not between the planes); the
+   seed's Euclidean clustering (d_th) runs on the bay's coarse rock voxels. Normals: the rock
+   reference's.
 """
 
 from __future__ import annotations
@@ -31,59 +44,67 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.fusion.arch_plane import ArchPlane
+from perception.fusion.clustering import euclidean_clusters
 
-__all__ = ["ScanArches", "ScanConfig", "scan_arches"]
+__all__ = ["ScanArches", "ScanConfig", "least_eigvec", "pca_normals", "scan_arches", "voxel_grid"]
 
 
 @dataclass(frozen=True)
 class ScanConfig:
     """Parameters of the refinement in the scan (metres).
 
-    exclude: rock reference points keep this far from the first planes; slab: arch hits are
+    exclude: rock reference voxels keep this far from the first planes; slab: arch hits are
     searched this far either side of a plane; min_height, max_height: an arch hit stands this
-    far out of the rock; rock_voxel: voxel of the rock reference; min_hits: fewer hits: the
-    first plane is kept (``next arch``: no arch); min_extent: the hits of a next arch must span
-    this much across the tunnel (clutter is compact, an arch runs round the profile); margin:
-    bay points keep this far from an arch's measured half width (range noise); max_half_width:
-    a measured half width is clamped to this; rounds: refinement rounds; snap: an image plane
-    moves to the scan's arch peak nearest to it within this [m]; max_axis_deg: the scan's
-    tunnel axis is used where it is within this of the image planes' normal; rock_height:
-    within an arch's half width + margin, points standing less than this out of the rock
-    reference are the bay's rock (seen beside and under the flange); next_reach: a next arch's
-    hits may stand this far from the nearest rock reference (the rings reach it at grazing
-    angles, beyond the rock they see); min_confirm: a next arch with fewer than ``min_hits``
-    but at least this many hits is placed one measured spacing beyond (hits negative);
-    max_spacing_dev: refined arches whose gaps differ from their median by more than this
-    share are not trusted: the capture keeps the image's result.
+    far out of the rock; rock_voxel: voxel of the rock reference; rock_k: neighbours of a rock
+    normal; min_hits: fewer hit voxels: the first plane is kept; margin: bay points keep this far from an arch's
+    measured half width (range noise); max_half_width: a measured half width is clamped to this;
+    rounds: refinement rounds; agree: a refined arch farther than this from its first plane
+    makes the capture keep the image's result; max_tilt_deg: likewise for the normal;
+    rock_height: within an arch's half width + margin, voxels standing less than this out of
+    the rock are the bay's rock (seen beside and under the flange); reach: a voxel's rock is
+    the nearest coarse rock voxel within this (a next arch's hits stand far from the rock the
+    rings see, at grazing angles); min_confirm: a next arch needs this many hits (it is placed
+    one measured spacing beyond; its hits, negative, only confirm it);
+    max_spacing_dev: refined arches whose gaps differ from their median by more than this share
+    are not trusted; frontal_deg: next arches are searched only where the camera axis is within
+    this of the arch plane; max_spread: on other views, an arch whose hits spread more than
+    this either side of their centre keeps its first plane (rock at grazing angles among its
+    hits); next_tol: the hits of a next arch have their median within this of one spacing
+    beyond (rock bumps at the edge of the reference do not).
     """
 
-    exclude: float = 0.22
+    exclude: float = 0.25
     slab: float = 0.3
     min_height: float = 0.07
     max_height: float = 0.45
-    rock_voxel: float = 0.1
+    rock_voxel: float = 0.15
+    rock_k: int = 16
     min_hits: int = 15
-    min_extent: float = 1.0
     margin: float = 0.03
     max_half_width: float = 0.15
+    max_spread: float = 0.11
     rounds: int = 2
+    agree: float = 0.15
+    max_tilt_deg: float = 15.0
     rock_height: float = 0.04
-    next_reach: float = 1.0
+    reach: float = 1.0
     min_confirm: int = 5
     max_spacing_dev: float = 0.1
-    snap: float = 0.45
-    max_axis_deg: float = 15.0
+    frontal_deg: float = 20.0
+    next_tol: float = 0.1
 
 
 @dataclass(frozen=True)
 class ScanArches:
     """What the scan gave.
 
-    offsets: per arch (image order, then next arches) its centre offset t along ``normal``
-    (n . p = t) or NaN; half_width [m]; hits: number of arch hits (negative: a next arch placed
-    by the spacing, its hits only confirming it); next_arches: how many
-    arches were added beyond the image's; bays: (left, right, scan indices) between
-    adjacent arches, indices into the scan.
+    normal: the arches' common unit normal; offsets: per arch (image order, then next arches)
+    its centre offset t along ``normal`` (n . p = t) or NaN; half_width [m]; hits: number of hit
+    voxels (negative: a next arch placed by the spacing, its hits only confirming it);
+    next_arches: how many arches were added beyond the image's; bays: (left, right, scan
+    indices, candidates, voxel centroids, normals) between adjacent arches; grid: the scan's
+    voxel centroids (for ``plane``); samples, from_arch: of each arch's plane (the hits and True
+    where the scan placed it by its hits; the first plane's where the scan kept it).
     """
 
     normal: np.ndarray
@@ -91,126 +112,107 @@ class ScanArches:
     half_width: np.ndarray
     hits: np.ndarray
     next_arches: int
-    bays: list[tuple[int, int, np.ndarray]]
+    bays: list[tuple[int, int, np.ndarray, int, np.ndarray, np.ndarray]]
+    grid: np.ndarray
+    samples: np.ndarray
+    from_arch: np.ndarray
 
-    def plane(self, k: int, points: np.ndarray) -> ArchPlane | None:
-        """Arch k's plane, its centre the mean of the scan points near it (None if unknown)."""
+    def plane(self, k: int) -> ArchPlane | None:
+        """Arch k's plane, its centre the mean of the scan's voxels near it (None if unknown)."""
         t = self.offsets[k]
         if not np.isfinite(t):
             return None
         n = self.normal
-        P = points[np.abs(points @ n - t) < 0.1]
+        P = self.grid[np.abs(self.grid @ n - t) < 0.1]
         mean = P.mean(axis=0) if len(P) else n * t
-        return ArchPlane(n.copy(), -float(t), mean + n * (t - mean @ n), abs(int(self.hits[k])), self.hits[k] > 0)
+        return ArchPlane(n.copy(), -float(t), mean + n * (t - mean @ n), int(self.samples[k]), bool(self.from_arch[k]))
 
 
-def _normals(P: np.ndarray, k: int) -> np.ndarray:
-    from scipy.spatial import cKDTree
+def least_eigvec(A: np.ndarray) -> np.ndarray:
+    """(M, 3) unit eigenvectors of the least eigenvalue of (M, 3, 3) symmetric matrices.
 
-    k = min(k, len(P))
-    _, idx = cKDTree(P).query(P, k=k)
-    nb = P[idx.reshape(len(P), k)]
-    d = nb - nb.mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", d, d)
-    n = np.linalg.eigh(cov)[1][:, :, 0]
-    n[np.einsum("ij,ij->i", -P, n) < 0] *= -1  # toward the sensor at the origin
-    return n
+    Closed form (the trigonometric eigenvalue of a 3x3, then the largest cross product of two
+    rows of A - lambda I): no LAPACK call per matrix, about 10x faster than ``numpy.linalg.eigh``
+    on many small matrices. Where the least eigenvalue is double (points on a line) any vector
+    of its plane may come back.
+    """
+    A = np.asarray(A, dtype=float)
+    q = np.trace(A, axis1=1, axis2=2) / 3.0
+    p1 = A[:, 0, 1] ** 2 + A[:, 0, 2] ** 2 + A[:, 1, 2] ** 2
+    p2 = (A[:, 0, 0] - q) ** 2 + (A[:, 1, 1] - q) ** 2 + (A[:, 2, 2] - q) ** 2 + 2 * p1
+    p = np.sqrt(p2 / 6.0)
+    ps = np.where(p > 0, p, 1.0)
+    B = (A - q[:, None, None] * np.eye(3)) / ps[:, None, None]
+    r = np.clip(np.linalg.det(B) / 2.0, -1.0, 1.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0)
+    M = A - lam[:, None, None] * np.eye(3)
+    c = np.stack([np.cross(M[:, 0], M[:, 1]), np.cross(M[:, 0], M[:, 2]), np.cross(M[:, 1], M[:, 2])], axis=1)
+    nrm = np.linalg.norm(c, axis=2)
+    best = np.argmax(nrm, axis=1)
+    v = c[np.arange(len(A)), best]
+    s = nrm[np.arange(len(A)), best]
+    v = np.where(s[:, None] > 1e-300, v / np.where(s > 1e-300, s, 1.0)[:, None], np.array([0.0, 0.0, 1.0]))
+    return v
 
 
-def _voxel_centroids(P: np.ndarray, size: float) -> np.ndarray:
+def voxel_grid(P: np.ndarray, size: float, weights: np.ndarray | None = None):
+    """(voxel index per point, centroids, counts) of cubic voxels of edge ``size`` [m].
+
+    ``weights``: per point (the counts of finer voxels), for weighted centroids and counts.
+    """
     g = np.floor(P / size).astype(np.int64)
     g -= g.min(axis=0)
     dims = g.max(axis=0) + 1
     key = (g[:, 0] * dims[1] + g[:, 1]) * dims[2] + g[:, 2]
     _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-    return np.stack([np.bincount(inv, weights=P[:, j]) for j in range(3)], axis=1) / counts[:, None]
+    inv = inv.reshape(-1)
+    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=float)
+    cw = np.bincount(inv, weights=w)
+    cent = np.stack([np.bincount(inv, weights=w * P[:, j]) for j in range(3)], axis=1) / cw[:, None]
+    return inv, cent, (counts if weights is None else cw)
 
 
-def tunnel_axis(points: np.ndarray, guess: np.ndarray, voxel: float = 0.1, sample: int = 1500,
-                seed: int = 0) -> np.ndarray:
-    """The tunnel axis (unit, oriented like ``guess``): perpendicular to the rock's normals.
+def pca_normals(P: np.ndarray, k: int, tree=None, towards: np.ndarray | None = None,
+                return_index: bool = False):
+    """PCA normals (N, 3) of the ``k`` nearest points, flipped toward ``towards`` (origin by default).
 
-    PCA normals of a sample of 10 cm voxel centroids; the least eigenvector of their scatter,
-    twice more with the normals far from perpendicular to it left out (the face, arch sides).
+    ``tree``: a cKDTree of P (built when not given); with ``return_index`` also the (N, k)
+    neighbour indices.
     """
     from scipy.spatial import cKDTree
 
-    C = _voxel_centroids(points, voxel)
-    if len(C) < 50:
-        return guess
-    q = C[np.random.default_rng(seed).choice(len(C), min(sample, len(C)), replace=False)]
-    _, idx = cKDTree(C).query(q, k=10)
-    d = C[idx] - C[idx].mean(axis=1, keepdims=True)
-    N = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))[1][:, :, 0]
-    a = guess / np.linalg.norm(guess)
-    for _ in range(3):
-        M = N[np.abs(N @ a) < 0.3]
-        if len(M) < 20:
-            return guess
-        a_new = np.linalg.eigh(M.T @ M)[1][:, 0]
-        a = a_new if a_new @ a >= 0 else -a_new
-    return a
+    P = np.asarray(P, dtype=float)
+    k = min(k, len(P))
+    tree = tree if tree is not None else cKDTree(P)
+    _, idx = tree.query(P, k=k)
+    idx = idx.reshape(len(P), k)
+    nb = P[idx]
+    d = nb - nb.mean(axis=1, keepdims=True)
+    n = least_eigvec(np.einsum("nki,nkj->nij", d, d))
+    o = np.zeros(3) if towards is None else np.asarray(towards, dtype=float)
+    n[np.einsum("ij,ij->i", o - P, n) < 0] *= -1
+    return (n, idx) if return_index else n
 
 
-def arch_peaks(points: np.ndarray, axis: np.ndarray, theta_deg: float = 2.0, t_bin: float = 0.1,
-               window: int = 3, min_height: float = 0.09, min_hits: int = 15,
-               min_gap: float = 0.5) -> np.ndarray:
-    """Offsets t (along ``axis``) of the arches the scan shows, strongest first.
-
-    Points in cylinder coordinates about the sensor's line along the axis: the rock's radius r
-    at a fixed angle varies slowly along t, and an arch is a dip of 0.15-0.25 m, 0.15 m long.
-    Per (angle, t) cell the largest r; the rock's radius is the median of those over
-    +-``window`` cells along t; a point more than ``min_height`` inside it is an arch hit. The
-    hits' histogram along t (5 cm bins, smoothed) peaks at the arches; peaks closer than
-    ``min_gap`` [m] keep the stronger.
-    """
-    a = axis / np.linalg.norm(axis)
-    e1 = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(a, e1)
-    t = points @ a
-    u, v = points @ e1, points @ e2
-    r = np.hypot(u, v)
-    th = np.floor((np.degrees(np.arctan2(v, u)) + 180.0) / theta_deg).astype(np.int64)
-    ti = np.floor((t - t.min()) / t_bin).astype(np.int64)
-    nt = int(ti.max()) + 1
-    nth = int(np.ceil(360.0 / theta_deg)) + 1
-    M = np.full((nth, nt), -np.inf)
-    np.maximum.at(M, (th, ti), r)
-    M[~np.isfinite(M)] = np.nan
-    pad = np.pad(M, ((0, 0), (window, window)), constant_values=np.nan)
-    stack = np.stack([pad[:, k:k + nt] for k in range(2 * window + 1)])
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            E = np.nanmedian(stack, axis=0)
-    h = E[th, ti] - r
-    hit = h > min_height
-    if hit.sum() < min_hits:
-        return np.zeros(0)
-    hb = 0.05
-    tb = np.floor((t[hit] - t.min()) / hb).astype(np.int64)
-    hist = np.bincount(tb, minlength=int((t.max() - t.min()) / hb) + 1).astype(float)
-    sm = np.convolve(hist, np.array([1.0, 2, 3, 2, 1]) / 9, mode="same")
-    floor = max(min_hits / 3.0, 3.0 * float(np.median(sm[sm > 0])) if (sm > 0).any() else 0.0)
-    cand = np.flatnonzero((sm >= floor) & (sm >= np.r_[sm[1:], 0]) & (sm >= np.r_[0, sm[:-1]]))
-    cand = cand[np.argsort(-sm[cand])]
-    peaks: list[int] = []
-    for c in cand:
-        if all(abs(c - p) * hb >= min_gap for p in peaks):
-            peaks.append(int(c))
-    return np.array([t.min() + (p + 0.5) * hb for p in peaks])
+def _hits(tv, h, tc, cfg, reach_ok):
+    """Indices of hit voxels near offset tc, the robust core of them (within max_half_width of their median)."""
+    sel = np.flatnonzero((np.abs(tv - tc) < cfg.slab) & reach_ok & (h > cfg.min_height) & (h < cfg.max_height))
+    if len(sel):
+        sel = sel[np.abs(tv[sel] - np.median(tv[sel])) < cfg.max_half_width]
+    return sel
 
 
 def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[tuple[int, int]],
-                cfg: ScanConfig | None = None) -> ScanArches | None:
+                cfg: ScanConfig | None = None, *, voxel: float = 0.05, view: np.ndarray | None = None,
+                up: np.ndarray | None = None, max_up: float = 0.8, d_th: float = 0.3,
+                min_cluster_share: float = 0.2, min_points: int = 30) -> ScanArches | str:
     """Refine the arch planes of one capture in its scan and select each bay's points in 3-D.
 
     points: (N, 3) the scan [m] (any frame, sensor at the origin); planes: first planes of the
     image's arches (None where unknown); pairs: (i, j) arches with a bay between them in the
-    image. None where fewer than two arches have a first plane.
+    image; voxel: the output spacing; view: the camera's optical axis in the scan's frame
+    (None: frontal); up: the frame's up direction in the scan's frame (None: no floor test).
+    Returns a string saying why where the scan is not to be trusted.
     """
     from scipy.spatial import cKDTree
 
@@ -218,141 +220,120 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     pts = np.asarray(points, dtype=float)
     known = [k for k, p in enumerate(planes) if p is not None]
     if len(known) < 2 or not pairs:
-        return None
+        return "fewer than two arch planes"
     ref = max((planes[k] for k in known), key=lambda p: p.samples).normal
     n = np.zeros(3)
     for k in known:
         nk = planes[k].normal
         n += nk if nk @ ref >= 0 else -nk
     n /= np.linalg.norm(n)
-    t_arch = np.full(len(planes), np.nan)
+    n_img = n.copy()
+    t_img = np.full(len(planes), np.nan)
     for k in known:
-        p = planes[k]
-        t_arch[k] = -p.d if p.normal @ n >= 0 else p.d
-    # the image's planes may be decimetres off on oblique views: snap each to the nearest arch
-    # the scan shows along the scan's own tunnel axis
-    n_scan = tunnel_axis(pts, n)
-    if n_scan @ n > np.cos(np.radians(cfg.max_axis_deg)):
-        peaks = arch_peaks(pts, n_scan)
-        c_known = np.array([planes[k].centre for k in known])
-        n = n_scan
-        t_arch[known] = c_known @ n
-        if len(peaks):
-            for k in known:
-                j = int(np.argmin(np.abs(peaks - t_arch[k])))
-                if abs(peaks[j] - t_arch[k]) < cfg.snap:
-                    t_arch[k] = peaks[j]
+        t_img[k] = float(planes[k].centre @ n)
+    order = sorted(known, key=lambda k: t_img[k])
+    spacing = float(np.median(np.diff(t_img[order])))
+    frontal = view is None or abs(float(np.asarray(view) @ n)) < np.sin(np.radians(cfg.frontal_deg))
+    ends = [t_img[order[-1]] + spacing, t_img[order[0]] - spacing] if frontal else []
+
+    # one 5 cm grid of the scan; everything below works on its voxels
+    inv, V, cnt = voxel_grid(pts, voxel)
+    tv = V @ n
+    span = (tv > t_img[order[0]] - spacing - cfg.slab) & (tv < t_img[order[-1]] + spacing + cfg.slab)
+    dist_arch = np.min(np.abs(tv[:, None] - np.r_[t_img[order], ends][None, :]), axis=1)
+    ref_m = span & (dist_arch > cfg.exclude)
+    if ref_m.sum() < 30:
+        return "too few rock points between the arches"
+    g_inv, C, _ = voxel_grid(V[ref_m], cfg.rock_voxel, weights=cnt[ref_m])
+    if len(C) < 10:
+        return "too few rock points between the arches"
+    tree = cKDTree(C)
+    NC = pca_normals(C, cfg.rock_k, tree)
+    rock = np.full(len(V), -1)
+    rock[ref_m] = g_inv
+    need = np.flatnonzero(span & ~ref_m)
+    if len(need):
+        dist, nn = tree.query(V[need], distance_upper_bound=cfg.reach)
+        ok = np.isfinite(dist)
+        rock[need[ok]] = nn[ok]
+    has = rock >= 0
+    h = np.full(len(V), np.nan)
+    h[has] = np.einsum("ij,ij->i", V[has] - C[rock[has]], NC[rock[has]])
+    near_rock = np.zeros(len(V), bool)  # known arches: hits within reach of the rock like before
+    near_rock[has] = np.linalg.norm(V[has] - C[rock[has]], axis=1) < cfg.max_height + cfg.rock_voxel
+
+    t_arch = t_img.copy()
     half = np.full(len(planes), np.nan)
     hits = np.zeros(len(planes), dtype=int)
-    spacing = np.nan
-    n_next = 0
-    for rnd in range(cfg.rounds + 1):
-        t = pts @ n
-        order = [k for k in np.argsort(t_arch) if np.isfinite(t_arch[k])]
-        if len(order) >= 2:
-            gaps = np.diff(t_arch[order])
-            spacing = float(np.median(gaps))
-        # rock reference: between adjacent arches, and one spacing beyond the outermost ones
-        lo_t = t_arch[order[0]] - (spacing if rnd == cfg.rounds else 0.0)
-        hi_t = t_arch[order[-1]] + (spacing if rnd == cfg.rounds else 0.0)
-        ref_m = (t > lo_t) & (t < hi_t)
+    found: dict[int, np.ndarray] = {}
+    for _ in range(cfg.rounds):
+        found = {}
+        scat = []
         for k in order:
-            ref_m &= np.abs(t - t_arch[k]) > cfg.exclude
-        if ref_m.sum() < 30:
-            return None
-        C = _voxel_centroids(pts[ref_m], cfg.rock_voxel)
-        if len(C) < 10:
-            return None
-        NC = _normals(C, 10)
-        tree = cKDTree(C)
-
-        def hits_near(tc: float, reach: float = cfg.max_height + cfg.rock_voxel, t=t, tree=tree, C=C,
-                      NC=NC) -> np.ndarray:
-            sel = np.flatnonzero(np.abs(t - tc) < cfg.slab)
-            if not len(sel):
-                return sel
-            dist, nn = tree.query(pts[sel], distance_upper_bound=reach)
-            ok = np.isfinite(dist)
-            sel, nn = sel[ok], nn[ok]
-            h = np.einsum("ij,ij->i", pts[sel] - C[nn], NC[nn])
-            return sel[(h > cfg.min_height) & (h < cfg.max_height)]
-
-        if rnd == cfg.rounds and len(order) < 3:
-            return None  # two arches: no second gap to check the first against
-        if rnd == cfg.rounds:
-            # the arches of a tunnel stand at a regular spacing: refined offsets that do not are
-            # not to be trusted (an oblique view whose first planes snapped to the wrong arch)
-            g = np.diff(t_arch[order])
-            if np.any(np.abs(g - np.median(g)) > cfg.max_spacing_dev * abs(np.median(g))):
-                return None
-        if rnd == cfg.rounds:  # the next arches, one spacing beyond, once the known ones are refined
-            if not np.isfinite(spacing) or spacing <= 2 * cfg.slab:
-                break
-            for end, sign in ((order[-1], 1.0), (order[0], -1.0)):
-                tc = t_arch[end] + sign * spacing
-                sel = hits_near(tc, cfg.next_reach)
-                ts = t[sel]
-                sel = sel[np.abs(ts - np.median(ts)) < cfg.max_half_width] if len(sel) else sel
-                P = pts[sel]
-                extent = np.linalg.norm(P.max(axis=0) - P.min(axis=0)) if len(P) else 0.0
-                if len(sel) >= cfg.min_hits and extent >= cfg.min_extent:
-                    q0, q1 = np.quantile(t[sel], [0.02, 0.98])
-                    t_new, hw_new = 0.5 * (q0 + q1), min(0.5 * (q1 - q0), cfg.max_half_width)
-                elif len(sel) >= cfg.min_confirm:
-                    # a few hits (the rings graze its side face): the arch is there; its plane
-                    # one measured spacing beyond (arches stand at a regular spacing)
-                    t_new, hw_new = tc, np.nan
-                else:
-                    continue
-                t_arch = np.r_[t_arch, t_new]
-                half = np.r_[half, hw_new]
-                hits = np.r_[hits, -len(sel) if np.isnan(hw_new) else len(sel)]
-                pairs = [*pairs, (end, len(t_arch) - 1) if sign > 0 else (len(t_arch) - 1, end)]
-                n_next += 1
-            break
-        scat, found = [], {}
-        for k in order:
-            sel = hits_near(t_arch[k])
-            if len(sel) >= cfg.min_hits:
-                ts = t[sel]
-                sel = sel[np.abs(ts - np.median(ts)) < cfg.max_half_width]
+            sel = _hits(tv, h, t_arch[k], cfg, near_rock)
             if len(sel) < cfg.min_hits:
                 continue
             found[k] = sel
-            P = pts[sel]
-            d = P - P.mean(axis=0)
+            d = V[sel] - V[sel].mean(axis=0)
             s = d.T @ d
             scat.append(s / np.trace(s))
         if not found:
-            return None
+            return "no arch hits in the scan near the image's planes"
         A = sum(scat) / len(scat) + NC.T @ NC / len(NC)
         n_new = np.linalg.eigh(A)[1][:, 0]
         n = n_new if n_new @ n >= 0 else -n_new
-        t = pts @ n
-        for k, sel in found.items():
-            q0, q1 = np.quantile(t[sel], [0.02, 0.98])
+        tv = V @ n
+        for k in order:
+            t_arch[k] = float(planes[k].centre @ n)
+        for k, sel in list(found.items()):
+            q0, q1 = np.quantile(tv[sel], [0.02, 0.98])
+            if not frontal and 0.5 * (q1 - q0) > cfg.max_spread:  # rock at grazing angles among the hits
+                del found[k]
+                continue
             t_arch[k] = 0.5 * (q0 + q1)
             half[k] = min(0.5 * (q1 - q0), cfg.max_half_width)
             hits[k] = len(sel)
-        for k in order:  # arches without hits: their first plane's offset along the new normal
-            if k not in found and planes[k] is not None:
-                t_arch[k] = float(planes[k].centre @ n)
-    t = pts @ n
+    tilt = np.degrees(np.arccos(min(1.0, abs(float(n @ n_img)))))
+    if tilt > cfg.max_tilt_deg:
+        return f"the scan's arch normal is {tilt:.1f} deg from the image's"
+    for k in found:
+        moved = t_arch[k] - float(planes[k].centre @ n)
+        if abs(moved) > cfg.agree:
+            return f"arch {k} lies {moved:+.2f} m from its plane in the image"
+    g = np.diff(t_arch[order])
+    spacing = float(np.median(g))
+    if len(order) >= 3 and np.any(np.abs(g - spacing) > cfg.max_spacing_dev * abs(spacing)):
+        return "the refined arches are not regularly spaced"
+
+    n_next = 0
+    if frontal and len(found) >= 2 and spacing > 2 * cfg.slab:
+        reach_ok = np.ones(len(V), bool)
+        for end, sign in ((order[-1], 1.0), (order[0], -1.0)):
+            tc = t_arch[end] + sign * spacing
+            sel = _hits(tv, h, tc, cfg, reach_ok)
+            if len(sel) and abs(np.median(tv[sel]) - tc) > cfg.next_tol:
+                continue  # not where an arch one spacing beyond would stand (rock at the reference's edge)
+            if len(sel) < cfg.min_confirm:
+                continue
+            # the rings see its near side face only (the camera saw it cut by its border): the hits
+            # confirm it, its plane stands one measured spacing beyond (arches stand at a regular
+            # spacing; the side face would put it half a flange short)
+            t_new, hw_new = tc, np.nan
+            t_arch = np.r_[t_arch, t_new]
+            half = np.r_[half, hw_new]
+            hits = np.r_[hits, -len(sel) if np.isnan(hw_new) else len(sel)]
+            pairs = [*pairs, (end, len(t_arch) - 1) if sign > 0 else (len(t_arch) - 1, end)]
+            n_next += 1
+
     hw = np.where(np.isfinite(half), half, np.nanmedian(half) if np.isfinite(half).any() else 0.075)
-    # next to an arch, the rock the rings see beside and under its flanges is the bay's too:
-    # points there that do not stand out of the rock reference (the last round's)
-    near = np.zeros(len(pts), bool)
-    for k in range(len(t_arch)):
-        if np.isfinite(t_arch[k]):
-            near |= np.abs(t - t_arch[k]) < hw[k] + cfg.margin
-    low = np.zeros(len(pts), bool)
-    sel = np.flatnonzero(near)
-    if len(sel):
-        dist, nn = tree.query(pts[sel], distance_upper_bound=cfg.max_height + cfg.rock_voxel)
-        ok = np.isfinite(dist)
-        h = np.full(len(sel), np.inf)
-        h[ok] = np.einsum("ij,ij->i", pts[sel[ok]] - C[nn[ok]], NC[nn[ok]])
-        low[sel] = h < cfg.rock_height
+    fin = np.isfinite(t_arch)
+    near = np.min(np.abs(tv[:, None] - t_arch[None, fin]) - (hw[fin] + cfg.margin)[None, :], axis=1) < 0
+    good = has.copy()
+    if up is not None:
+        good &= NC[np.maximum(rock, 0)] @ np.asarray(up, dtype=float) <= max_up  # facing up: the floor
+    low = has & (np.nan_to_num(h, nan=np.inf) < cfg.rock_height)
+    point_order = np.argsort(inv, kind="stable")
+    starts = np.r_[0, np.cumsum(np.bincount(inv, minlength=len(V)))]
     bays = []
     for i, j in pairs:
         if not (np.isfinite(t_arch[i]) and np.isfinite(t_arch[j])):
@@ -360,6 +341,32 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         a, b = (i, j) if t_arch[i] < t_arch[j] else (j, i)
         if t_arch[b] - t_arch[a] <= hw[a] + hw[b] + 2 * cfg.margin:
             continue
-        m = (t > t_arch[a]) & (t < t_arch[b]) & (~near | low)
-        bays.append((i, j, np.flatnonzero(m)))
-    return ScanArches(n, t_arch, hw, hits, n_next, bays)
+        between = (tv > t_arch[a]) & (tv < t_arch[b]) & (~near | low)
+        m = between & good
+        ncand = int(cnt[between].sum())
+        sel = np.flatnonzero(m)
+        if cnt[sel].sum() < min_points:
+            continue
+        # the seed's Euclidean clustering, on the bay's coarse rock voxels
+        cells, cinv = np.unique(rock[sel], return_inverse=True)
+        labels = euclidean_clusters(C[cells], d_th)
+        sizes = np.bincount(labels, weights=np.bincount(cinv, weights=cnt[sel], minlength=len(cells)))
+        sel = sel[(sizes[labels] >= min_cluster_share * sizes.max())[cinv]]
+        if cnt[sel].sum() < min_points:
+            continue
+        raw = point_order[_ranges(starts[sel], starts[sel + 1])]  # the scan points of those voxels
+        bays.append((i, j, np.sort(raw), ncand, V[sel], NC[rock[sel]]))
+    samples = np.array([hits[k] if hits[k] > 0 else (abs(hits[k]) if k >= len(planes) or planes[k] is None
+                        else planes[k].samples) for k in range(len(t_arch))])
+    from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
+                                          and planes[k].from_arch) for k in range(len(t_arch))])
+    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch)
+
+
+def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Concatenated ``arange(lo[i], hi[i])`` for all i, without a Python loop."""
+    ln = hi - lo
+    if not len(ln) or ln.sum() == 0:
+        return np.zeros(0, dtype=np.int64)
+    rep = np.repeat(lo - np.r_[0, np.cumsum(ln)[:-1]], ln)
+    return np.arange(ln.sum()) + rep
