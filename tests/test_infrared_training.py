@@ -148,3 +148,21 @@ def test_box_contrast_and_set_concatenation(tmp_path):
     kinds, contrast = load_ir_meta(out)
     assert len(imgs) == 5 and [int(c[0]) for c in classes] == [0, 0, 1, 1, 1]
     assert [float(c[0]) for c in contrast] == [0, 0, 5, 5, 5] and len(kinds) == 5
+
+
+def test_model_card_names_one_command_per_stage():
+    from training.infrared.card import card_text
+
+    t = {"map50": 0.9, "ap50": {"person": 1.0}, "positives": {"person": 3}, "images": 2, "latency_ms_median": 4.0,
+         "cpu_ms_median": 4.0, "threads": 1}
+    m = {"config": {"input_size": [384, 288], "widths": [8, 16, 32, 64, 128], "se_ratio": 4, "strides": [8, 16, 32],
+                    "classes": ["person"], "smooth_l1": 0.5, "gamma": 2.0, "ema": 0.9},
+         "test": t, "train_subset": {"map50": 0.95}, "parameters": 1, "train_images": 2100, "epochs": 56,
+         "full_epochs": 8, "train_time_s": 1, "sha256": "x",
+         "schedule": [{"epochs": 36, "full_epochs": 4, "lr": 0.003, "neg_floor": 0.0},
+                      {"epochs": 20, "full_epochs": 4, "lr": 0.001, "neg_floor": 0.25, "val_every": 4,
+                       "train_set": "ir_train_250_100.npz"}]}
+    card = card_text(m)
+    assert "python -m training.infrared.train --train-scenes 100 --obstacle-scenes 0 --epochs 36" in card
+    assert ("--init training/data/runs/ir_yolo_se/ir_yolo_se.pt --train-scenes 250 --obstacle-scenes 100 "
+            "--epochs 20 --full-epochs 4 --lr 0.001 --val-every 4 --neg-floor 0.25") in card

@@ -91,6 +91,9 @@ def card_text(m: dict) -> str:
         *([f"- Validation set (seed 55, {m['validation']['images']} images): mAP@0.5 "
            f"{m['validation']['map50']:.3f}."] if "validation" in m else []),
         f"- Training subset (100 images): mAP@0.5 {m['train_subset']['map50']:.3f}.",
+        *([f"- The model this one replaced ({m['previous']['sha256'][:12]}): test mAP@0.5 "
+           f"{m['previous']['map50']:.3f} (" + ", ".join(f"{k} {v:.3f}" for k, v in m["previous"]["ap50"].items())
+           + f"), validation {m['previous']['validation_map50']:.3f}."] if "previous" in m else []),
         *([f"- Size {m['size_bytes']} bytes."] if "size_bytes" in m else []),
         "",
         "## Limits",

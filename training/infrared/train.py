@@ -290,7 +290,12 @@ def main(argv=None) -> int:
                "train_time_s": round(time.time() - t_start),
                "size_bytes": onnx_path.stat().st_size,
                "sha256": hashlib.sha256(onnx_path.read_bytes()).hexdigest()}
-    (args.out / "ir_yolo_se.json").write_text(json.dumps(metrics, indent=1), encoding="utf-8")
+    before = args.out / "ir_yolo_se.json"
+    if before.is_file():  # the model this run replaces, for the card
+        b = json.loads(before.read_text())
+        metrics["previous"] = {"sha256": b["sha256"], "map50": b["test"]["map50"], "ap50": b["test"]["ap50"],
+                               "validation_map50": b.get("validation", {}).get("map50", float("nan"))}
+    before.write_text(json.dumps(metrics, indent=1), encoding="utf-8")
     (args.out / "ir_yolo_se.md").write_text(card_text(metrics), encoding="utf-8")
     log(json.dumps(metrics["test"]))
     return 0
