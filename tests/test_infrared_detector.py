@@ -75,3 +75,16 @@ def test_cpu_cost_per_frame(detector, frames):
         detector.detect(img)
         cpu.append(time.process_time() - c)
     assert np.median(cpu) * 1e3 <= TOL["detector_latency_ms"]
+
+
+@pytest.mark.slow  # renders 50 frames: about 15 s of CPU, more on the shared machine
+def test_map_on_the_first_test_scenes_meets_the_target(tmp_path):
+    """The first 10 scenes of the card's test set (seed 77), rendered afresh: mAP@0.5 >= the issue's 0.90."""
+    from perception.safety.detector import default_ir_model_path
+    from training.infrared.data import load_ir_set, render_ir_set
+    from training.infrared.train import evaluate
+
+    path = render_ir_set(tmp_path / "test10.npz", 10, 5, seed=77, workers=1)
+    r = evaluate(default_ir_model_path(), *load_ir_set(path), latency=False)
+    assert r["images"] == 50 and r["map50"] >= TOL["detector_map50_min"], r
+    assert min(r["ap50"].values()) >= 0.75, r
