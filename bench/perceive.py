@@ -1,10 +1,14 @@
 """Perception of one capture (one VLP-16 scan, one 640x480 image) after loading, per stage.
 
-Run ``python -m bench.perceive``. Three variants side by side in one run, on the same capture
-of the default (frontal) scene and of the inclined scene (seed 11): the seed's "without LSD"
-(the detector's boxes are the arches' edges), the seed's line refinement (one pair of lines
-per box, the two longest) and ours (tiles along the arch, the outermost long lines). Also the
-ablation of Tables 2 and 3: overlap TN / (TN + FN) and precision over every capture.
+Run ``taskset -c 0,1 python -m bench.perceive`` (2 cores; ``--truth-boxes``: the simulator's
+boxes instead of the detector's). Each timing row has the wall-clock median, the median CPU
+time of the process (both cores) and the load average when it ran. Four variants side by side
+in one run, on the same capture of the default (frontal) scene and of the inclined scene
+(seed 11): the seed's "without LSD" (the detector's boxes are the arches' edges), the seed's
+line refinement (one pair of lines per box, the two longest), ours in the image (tiles along
+the arch, the outermost long lines) and ours refined in the whole scan
+(perception/fusion/scan3d.py). Also the ablation of Tables 2 and 3: overlap TN / (TN + FN) and
+precision over every capture, bays found and the merged arch_x errors.
 
 Boxes: the shipped detector when perception/models/ holds it (its time is the ``detect``
 stage), else the simulator's truth boxes (TRUTH BOXES; ``detect`` is then ~0).
@@ -59,11 +63,14 @@ def main() -> None:
     from perception.lines import LineConfig
 
     robot = load_robot()
-    detector = ArchDetector(threads=2) if default_model_path().is_file() else None
+    import sys
+
+    use_model = default_model_path().is_file() and "--truth-boxes" not in sys.argv[1:]
+    detector = ArchDetector(threads=2) if use_model else None
     load = os.getloadavg()[0]
     print(f"cores {os.cpu_count()}, load average {load:.1f} (timings scale with it); "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; boxes: "
-          + ("shipped detector" if detector else "TRUTH BOXES (no model in perception/models/)"))
+          + ("shipped detector" if detector else "TRUTH BOXES (--truth-boxes, or no model in perception/models/)"))
     variants = {"boxes only": FusionConfig(refine_lines=False, refine_scan=False),
                 "seed lines (2 longest)": FusionConfig(lines=LineConfig(tile_px=1e6, pick="longest"),
                                                        refine_scan=False),
@@ -86,18 +93,20 @@ def main() -> None:
         for vname, cfg in variants.items():
             for _ in range(3):
                 perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
-            tot, stages = [], []
+            tot, cpu, stages = [], [], []
             for _ in range(RUNS):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 r = perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
                 tot.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)  # both cores' CPU time: less sensitive to the load
                 stages.append(r.times)
             keys = dict.fromkeys(n for t in stages for n in t)
-            rows[vname] = (np.median(tot) * 1e3, {n: np.median([t.get(n, 0.0) for t in stages]) * 1e3 for n in keys})
-        names = list(dict.fromkeys(n for _, st in rows.values() for n in st))
-        print(f"{'variant':24s} {'total':>7s} " + " ".join(f"{s:>9s}" for s in names))
-        for vname, (tot, st) in rows.items():
-            print(f"{vname:24s} {tot:7.1f} " + " ".join(f"{st.get(s, 0):9.2f}" for s in names))
+            rows[vname] = (np.median(tot) * 1e3, np.median(cpu) * 1e3, os.getloadavg()[0],
+                           {n: np.median([t.get(n, 0.0) for t in stages]) * 1e3 for n in keys})
+        names = list(dict.fromkeys(n for *_, st in rows.values() for n in st))
+        print(f"{'variant':24s} {'total':>7s} {'cpu':>7s} {'load':>5s} " + " ".join(f"{s:>9s}" for s in names))
+        for vname, (tot, cpu, ld, st) in rows.items():
+            print(f"{vname:24s} {tot:7.1f} {cpu:7.1f} {ld:5.1f} " + " ".join(f"{st.get(s, 0):9.2f}" for s in names))
         print(f"ablation over {len(cs.scans)} captures: overlap / precision; arch_x error of merged areas [cm]")
         for vname, cfg in variants.items():
             res = [perceive_capture(s.points, i.image, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"),
