@@ -255,3 +255,19 @@ def test_a_featureless_stretch_is_not_localised_rather_than_wrong():
         r = relocalize(plain.scan_at(truth, seed=40 + k).points, rmap)
         assert not r.localised, r  # the scan cannot tell where along the tunnel it is
         assert r.reason.startswith(("degenerate", "ambiguous", "poor fit")) and r.confidence < 0.7
+
+
+def test_fine_icp_that_runs_out_of_steps_is_repeated_or_reported(short):
+    from perception.registration import IcpConfig
+    from perception.reloc.refine import _downsample, _fine
+
+    tunnel, rmap = short
+    truth = np.array([27.0, 0.2, 2.0, 0.05])
+    src = _downsample(tunnel.scan_at(truth, seed=9).points, 0.35, 30.0)
+    start = pose_matrix(truth + [0.4, 0.1, 0.0, 0.02])
+    one = IcpConfig(max_iterations=1, max_correspondence=0.5, tolerance=1e-4, huber=0.02)
+    r, moving = _fine(src, rmap.target, start, one, passes=1)
+    assert moving > 0.01  # one step, still on its way: reported, not taken as converged
+    r, moving = _fine(src, rmap.target, start, IcpConfig(max_iterations=10, max_correspondence=0.5,
+                                                         tolerance=3e-4, huber=0.02))
+    assert moving == 0.0 and math.hypot(*(r.T[:2, 3] - truth[:2])) < TOL["reloc_refined_m"]

@@ -49,7 +49,7 @@ class RefineConfig:
 
     voxel: float = 0.35
     coarse_voxel: float = 1.0
-    score_points: int = 300
+    score_points: int = 200
     max_range: float = 30.0
     axial_offsets: tuple = (0.0, -1.0, 1.0, -2.0, 2.0, -3.0, 3.0, -4.0, 4.0)  # a regressed prior is metres off
     lateral_offsets: tuple = (0.0, -0.5, 0.5)
@@ -168,7 +168,7 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
         if len(chosen) == config.coarse_hypotheses:
             break
     coarse = IcpConfig(max_iterations=config.coarse_iterations, max_correspondence=1.0, tolerance=2e-3, huber=0.05)
-    fine = IcpConfig(max_iterations=10, max_correspondence=0.3, tolerance=1e-4, huber=0.02)
+    fine = IcpConfig(max_iterations=10, max_correspondence=0.3, tolerance=3e-4, huber=0.02)
     # coarse pass on the sparse scan for each chosen hypothesis, then re-ranked by the distance field
     coarse_poses = []
     for i in chosen:
@@ -184,7 +184,7 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
     coarse_poses = np.asarray(coarse_poses)
     cscore, cshare = _score(reloc_map.distance_field, sub, coarse_poses, config.inlier)
     corder = np.argsort(cscore, kind="stable")
-    results = []
+    results, unconverged = [], {}
     for i in corder:
         h = coarse_poses[i]
         if any(not _distinct(h, np.r_[r.T[:3, 3], math.atan2(r.T[1, 0], r.T[0, 0])], 0.5, 0.1)
@@ -196,12 +196,13 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
         if len(results) == config.icp_hypotheses:
             break
         try:
-            r2 = point_to_plane_icp(src, target, _T(h), fine)
+            r2, moving = _fine(src, target, _T(h), fine)
         except BadInput:
             continue
         T = r2.T
         d, _ = reloc_map.tree.query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=config.inlier)
         results.append((float(np.isfinite(d).mean()), r2))
+        unconverged[id(r2)] = moving
     if not results:
         p = hyps[order[0]]
         return RelocPose(*map(float, p), confidence=0.0, localised=False, method=method,
@@ -222,6 +223,10 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
             conf *= max(0.0, fitness - f2) / config.ambiguity_margin
             reason = f"ambiguous: a pose {np.linalg.norm(r2.T[:2, 3] - T[:2, 3]):.1f} m away fits as well"
             break
+    if unconverged[id(best)] > 0.0:
+        reason = reason or (f"not converged: the fine ICP still moved {unconverged[id(best)]:.2f} m in its last "
+                            f"{fine.max_iterations} steps")
+        conf *= 0.5
     if _axis_degenerate(best, ax):
         reason = reason or "degenerate: the scan does not constrain the position along the tunnel axis"
         conf *= 0.5
@@ -231,6 +236,26 @@ def refine_pose(points: np.ndarray, reloc_map, priors: list, method: str,
         reason = f"poor fit: {fitness:.0%} of the scan within {config.inlier} m of the map, rmse {best.rmse:.3f} m"
     return RelocPose(float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), yaw, conf, localised, method,
                      rmse=float(best.rmse), fitness=fitness, reason=reason)
+
+
+def _fine(src, target, T0, fine, passes: int = 4, still: float = 0.01):
+    """The fine ICP pass, repeated from where it stopped while it stops at its step limit.
+
+    Along a weakly constrained tunnel axis ICP slides a few centimetres per step and can run out
+    of steps tens of centimetres short (one held-out-like scan: 0.5 m, confidently). Returns the
+    result and how far [m] the last pass still moved when it too ran out of steps (0.0 when
+    converged or moving less than ``still``).
+    """
+    from perception.registration import point_to_plane_icp
+
+    T = T0
+    for _ in range(passes):
+        r = point_to_plane_icp(src, target, T, fine)
+        moved = float(np.linalg.norm(r.T[:3, 3] - T[:3, 3]))
+        T = r.T
+        if r.iterations < fine.max_iterations or moved < still:
+            return r, 0.0
+    return r, moved
 
 
 def _axis_degenerate(result, ax: np.ndarray) -> bool:
