@@ -97,9 +97,9 @@ def test_training_resumes_from_its_checkpoint_and_keeps_the_best_validation(tmp_
     model, h2 = train(src, steps=2, batch_size=1, seed=3, lr=5e-4, log=lambda s: None, checkpoint=ck,
                       checkpoint_every=1, validation=1)
     assert len(h2) == 2 and h2[:1] == h1  # the first step comes from the checkpoint, not again
-    steps = [k for k, _ in model.validation]
+    steps = [k for k, _, _ in model.validation]
     assert steps == [1, 2]
-    best = min(model.validation, key=lambda kv: kv[1])
+    best = min(model.validation, key=lambda v: v[1] / 1.0 + v[2] / 2.0)  # in units of the targets
     assert model.best_step == best[0]
     st = torch.load(ck, weights_only=False)
     assert st["step"] == 2 and st["lr"] == 5e-4 and st["seconds"] > 0

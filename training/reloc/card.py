@@ -51,10 +51,12 @@ def card_text(meta: dict, bench: dict | None) -> str:
         "  inverse-time decay 2e-4 per step, batch 16 (as the seed).",
         f"- Final training loss (mean of the last steps): {t['final_loss']:.3f}.",
     ]
-    if t.get("validation_median_m"):
-        v = ", ".join(f"{k}: {m:.2f}" for k, m in t["validation_median_m"])
-        lines += [f"- Validation (32 scans, pose seed 800, noise seeds (800000, k)), median xy error [m] by step: {v};",
-                  f"  the exported weights are those of step {t['kept_step']}."]
+    if t.get("validation_median_m_deg"):
+        v = ", ".join(f"{e[0]}: {e[1]:.2f}" + (f" / {e[2]:.1f}" if len(e) > 2 else "")
+                      for e in t["validation_median_m_deg"])
+        lines += ["- Validation (32 scans, pose seed 800, noise seeds (800000, k)), median xy error [m] / yaw",
+                  f"  error [deg] by step (yaw from the second run on): {v}; the exported weights are those of",
+                  f"  step {t['kept_step']} (lowest m / 1 m + deg / 2 deg)."]
     lines += [
         "",
         "## Size",

@@ -25,19 +25,20 @@ __all__ = ["export_onnx", "main", "train"]
 MODELS = Path(__file__).resolve().parents[2] / "perception" / "models"
 
 
-def _validate(model, source, val: tuple) -> float:
-    """Median xy error [m] of ``model`` on the validation scans ``val`` = (inputs, poses)."""
+def _validate(model, source, val: tuple) -> tuple[float, float]:
+    """Median xy error [m] and median yaw error [deg] of ``model`` on the validation scans ``val``."""
     torch = require_torch()
     model.eval()
     with torch.no_grad():
         pred = np.concatenate([model(torch.from_numpy(val[0][i:i + 8])).numpy() for i in range(0, len(val[0]), 8)])
     model.train()
-    return float(np.median(np.hypot(*(pred[:, :2] - val[1][:, :2]).T)))
+    dyaw = (pred[:, 3] - val[1][:, 3] + np.pi) % (2 * np.pi) - np.pi
+    return float(np.median(np.hypot(*(pred[:, :2] - val[1][:, :2]).T))), float(np.degrees(np.median(np.abs(dyaw))))
 
 
 def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1e-3, decay: float = 2e-4,
           widths=(8, 12, 24, 32, 48, 64), minutes: float | None = None, log=print,
-          checkpoint: Path | None = None, checkpoint_every: int = 200, validation: int = 0):
+          checkpoint: Path | None = None, checkpoint_every: int = 200, validation: int = 0, beta: float = 20.0):
     """Train a ``RelocNet`` on ``source`` for ``steps`` steps or until ``minutes`` have passed.
 
     ``checkpoint``: a file the model, optimiser and step are saved to every ``checkpoint_every``
@@ -82,10 +83,12 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
     def save(step: int) -> None:
         nonlocal best
         if val is not None:
-            vals.append((step, _validate(model, source, val)))
-            log(f"step {step} validation median {vals[-1][1]:.3f} m")
-            if best is None or vals[-1][1] <= best["val"]:
-                best = {"val": vals[-1][1], "step": step,
+            xy, yaw = _validate(model, source, val)
+            vals.append((step, xy, yaw))
+            score = xy / 1.0 + yaw / 2.0  # in units of the issue's targets (1 m, 2 deg)
+            log(f"step {step} validation median {xy:.3f} m, {yaw:.2f} deg")
+            if best is None or score <= best["val"]:
+                best = {"val": score, "step": step,
                         "model": {k: v.clone() for k, v in model.state_dict().items()}}
         if checkpoint is not None:
             checkpoint.parent.mkdir(parents=True, exist_ok=True)
@@ -102,7 +105,7 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
         poses = source.poses(batch_size, (seed, step))
         x = torch.from_numpy(batch(source, poses, seed * 1_000_003 + step))
         y = torch.from_numpy(poses.astype(np.float32))
-        loss = reloc_loss(model(x), y)
+        loss = reloc_loss(model(x), y, beta=beta)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -119,7 +122,7 @@ def train(source, steps: int, batch_size: int = 16, seed: int = 0, lr: float = 1
         save(len(hist))
     if best is not None:
         model.load_state_dict(best["model"])
-        log(f"kept the checkpoint of step {best['step']} (validation median {best['val']:.3f} m)")
+        log(f"kept the checkpoint of step {best['step']} (validation m / 1 m + deg / 2 deg = {best['val']:.3f})")
     model.eval()
     model.validation = vals
     model.train_seconds = before + time.time() - t0  # over all resumed runs
@@ -149,6 +152,7 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", type=Path, default=None, help="save here every 200 steps; resume if it exists")
     ap.add_argument("--validation", type=int, default=32, help="validation scans (seed 800), scored per checkpoint")
     ap.add_argument("--minutes", type=float, default=None, help="stop training after this many minutes")
+    ap.add_argument("--beta", type=float, default=20.0, help="yaw weight of the loss [m/rad] (20)")
     ap.add_argument("--lr", type=float, default=1e-3, help="base learning rate (1e-3, the seed's; a resumed run "
                                                            "may lower it)")
     ap.add_argument("--out", type=Path, default=MODELS)
@@ -165,7 +169,7 @@ def main(argv=None) -> int:
     rmap = RelocMap(P, I)
     src = SimSource(tunnel)
     model, hist = train(src, a.steps, a.batch, a.seed, lr=a.lr, minutes=a.minutes, checkpoint=a.checkpoint,
-                        validation=a.validation)
+                        validation=a.validation, beta=a.beta)
     minutes = model.train_seconds / 60
     onnx_path = a.out / f"{a.name}.onnx"
     sha = export_onnx(model, onnx_path)
@@ -176,10 +180,12 @@ def main(argv=None) -> int:
             "training": {"steps": len(hist), "max_steps": a.steps, "minutes_budget": a.minutes, "batch": a.batch,
                          "seed": a.seed, "scans": len(hist) * a.batch,
                          "minutes": round(minutes, 1), "threads": a.threads, "final_loss": float(np.mean(hist[-50:])),
-                         "validation_median_m": [[int(k), round(v, 3)] for k, v in model.validation],
+                         "validation_median_m_deg": [[int(v[0])] + [round(x, 3) for x in v[1:]]
+                                                     for v in model.validation],
                          "kept_step": model.best_step,
                          "command": f"python -m training.reloc.train --steps {a.steps} --batch {a.batch} "
-                                    f"--seed {a.seed} --threads {a.threads} --validation {a.validation} --lr {a.lr:g}"
+                                    f"--seed {a.seed} --threads {a.threads} --validation {a.validation} --lr {a.lr:g} "
+                                    f"--beta {a.beta:g}"
                                     + (f" --minutes {a.minutes}" if a.minutes else "")},
             "widths": list(model.widths), "sha256": sha, "bytes": onnx_path.stat().st_size}
     (a.out / f"{a.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
