@@ -6,7 +6,9 @@ rig, 2-8 cm overbreak). Baselines, timed in the same run:
 - rest-to-rest: our passes, but the boom stops at every waypoint of a taught program (one
   every 10 cm along each pass), Ruckig rest-to-rest between them;
 - noether-style: a raster along the tunnel axis (lines along the profile, foot over the crown
-  to the other foot, stepped across the bay, snake order), timed like ours.
+  to the other foot, stepped across the bay, snake order), timed like ours (its turnarounds do
+  not spray: they are not above an arch);
+- ours with spray-off turnarounds (the ablation of spraying through them).
 Efficiency = physical lower bound of spray time / trajectory time (ARCHITECTURE.md).
 """
 
@@ -42,14 +44,14 @@ def noether_raster(area_id, surf, arch_x, params: SprayParams) -> list[SprayPass
     return out
 
 
-def rest_to_rest_time(result, limits, every: float = 0.10) -> float:
+def rest_to_rest_time(result, limits, every: float = 0.10, area_id: int | None = None) -> float:
     """Total time when the boom stops at a waypoint every ``every`` metres of each pass."""
     zero = np.zeros(len(limits.names))
     total, prev = 0.0, None
     for seg in result.segments:
-        if not isinstance(seg, PassSegment):
+        if not isinstance(seg, PassSegment) or (area_id is not None and seg.area_id != area_id):
             continue
-        sig = np.linspace(0.0, seg.length, max(int(seg.length / every), 1) + 1)
+        sig = seg.start + np.linspace(0.0, seg.length, max(int(seg.length / every), 1) + 1)
         for q in seg.spline(sig):
             if prev is not None:
                 total += ruckig_move(limits, (prev, zero, zero), (q, zero, zero)).duration
@@ -69,18 +71,22 @@ def main() -> None:
         plan_areas([bays[0]], robot, params)
         times.append(time.perf_counter() - t0)
     ours = plan_areas(bays, robot, params)
+    off = plan_areas(bays, robot, params.replace(spray_turnarounds=False))
     noe = plan_areas(bays, robot, params, raster=noether_raster)
     print("planner benchmark (AMV 4200H, synthetic default-scene bays), medians on this machine")
     print(f"plan one bay: median {statistics.median(times):.2f} s over 3 runs (target 2 s, goal 0.5 s)")
-    print(f"{'bay':>4}{'lower s':>10}{'ours s':>10}{'eff':>7}{'rest-rest s':>13}{'eff':>7}"
-          f"{'noether s':>11}{'eff':>7}{'ours/rr':>9}")
-    for b, n in zip(ours.bays, noe.bays, strict=True):
-        one = plan_areas([bays[b.area_id]], robot, params)
-        rr = rest_to_rest_time(one, robot.limits)
-        print(f"{b.area_id:>4}{b.lower_bound_s:>10.1f}{b.time_s:>10.1f}{b.efficiency:>7.3f}{rr:>13.1f}"
-              f"{b.lower_bound_s / rr:>7.3f}{n.time_s:>11.1f}{n.efficiency:>7.3f}{b.time_s / rr:>9.3f}")
-    print(f"whole job: ours {ours.total_time_s:.1f} s (efficiency {ours.efficiency:.3f}), "
-          f"noether-style {noe.total_time_s:.1f} s (efficiency {noe.efficiency:.3f})")
+    print("a three-bay job (bays 0 and 2 end it: their lines overlap the neighbouring lining by the seam overlap)")
+    print(f"{'bay':>4}{'lower s':>10}{'ours s':>10}{'eff':>7}{'turn off s':>12}{'eff':>7}{'rest-rest s':>13}"
+          f"{'eff':>7}{'noether s':>11}{'eff':>7}{'ours/rr':>9}")
+    for b, f, n in zip(ours.bays, off.bays, noe.bays, strict=True):
+        # the rest-to-rest baseline stops at every waypoint of our full-length lines
+        rr = rest_to_rest_time(off, robot.limits, area_id=b.area_id)
+        print(f"{b.area_id:>4}{b.lower_bound_s:>10.1f}{b.time_s:>10.1f}{b.efficiency:>7.3f}{f.time_s:>12.1f}"
+              f"{f.efficiency:>7.3f}{rr:>13.1f}{b.lower_bound_s / rr:>7.3f}{n.time_s:>11.1f}{n.efficiency:>7.3f}"
+              f"{b.time_s / rr:>9.3f}")
+    print(f"whole job: ours {ours.total_time_s:.1f} s (efficiency {ours.efficiency:.3f}), spray-off turnarounds "
+          f"{off.total_time_s:.1f} s ({off.efficiency:.3f}), noether-style {noe.total_time_s:.1f} s "
+          f"({noe.efficiency:.3f})")
     print("note: the noether-style raster sprays the walls top-down on one side (trapping rebound) "
           "and has no arch-embedding passes")
 

@@ -20,7 +20,7 @@ from kinematics.errors import BadInput
 from kinematics.robot import Robot
 from planner.trajectory import JointTrajectory
 
-__all__ = ["BayCoverage", "Coverage", "deposit", "nozzle_poses", "simulate_coverage"]
+__all__ = ["BayCoverage", "Coverage", "bay_share", "deposit", "nozzle_poses", "simulate_coverage"]
 
 
 @dataclass(frozen=True)
@@ -131,6 +131,18 @@ def deposit(points: np.ndarray, normals: np.ndarray, O: np.ndarray, A: np.ndarra
     return out
 
 
+def bay_share(x: np.ndarray, x0: float, x1: float, tol: float = 1e-6) -> np.ndarray:
+    """Share of each surface point's area that lies in the bay x0 <= x <= x1.
+
+    A point on a bay boundary (within ``tol``) stands for a cell that straddles it: half of
+    it belongs to each side, so that neighbouring bays do not both count it.
+    """
+    x = np.asarray(x, float)
+    share = ((x >= x0 - tol) & (x <= x1 + tol)).astype(float)
+    share[(np.abs(x - x0) <= tol) | (np.abs(x - x1) <= tol)] = 0.5
+    return share
+
+
 def simulate_coverage(traj: JointTrajectory, robot: Robot, points: np.ndarray, normals: np.ndarray,
                       areas: np.ndarray, bays: Sequence[tuple[float, float]] | None = None,
                       target_thickness: float | None = None, axis: np.ndarray | None = None,
@@ -164,8 +176,9 @@ def simulate_coverage(traj: JointTrajectory, robot: Robot, points: np.ndarray, n
     hit_x = (O + so * A) @ ax
     out = []
     for i, (x0, x1) in enumerate(bays):
-        m = (x >= x0) & (x <= x1)
-        w = areas[m]
+        share = bay_share(x, x0, x1)
+        m = share > 0
+        w = areas[m] * share[m]
         if not m.any() or w.sum() <= 0:
             out.append(BayCoverage(i, (x0, x1), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
             continue

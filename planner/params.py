@@ -26,6 +26,16 @@ class SprayParams:
             apart ripple by about 2 exp(-2 pi^2 sigma^2 / d^2): 8.5 % for d = 2.5 sigma, and
             layers are offset by half a spacing, which cancels that ripple between layers.
         overrun: how far each line runs past the bay edge, over the arch flange [m].
+        foot_overrun_factor: how far the lowest line of each wall aims past the area's foot,
+            in units of sigma_ref. A comb of Gaussian lines reaches its full thickness only
+            about 1.3 sigma inside its last line: the comb ends this far out so that the foot
+            is within 10 % of the target.
+        seam_overlap_factor: how far the lines run past the middle of an arch that ends the
+            job, onto the neighbouring lining, in units of sigma_ref (shared arches inside the
+            job need none: both bays' lines meet there).
+        spray_turnarounds: keep spraying through the turnaround between neighbouring lines
+            of a layer (the nozzle turns above the arch); each line is shortened at that end
+            by what the turnaround lays, so that the layer stays even.
         embed_arches: first layer starts with passes along each arch edge.
         embed_speed: nozzle speed of those passes [m/s].
         sample_step: nozzle path spacing for IK [m].
@@ -45,6 +55,9 @@ class SprayParams:
     max_angle_deg: float = 10.0
     spacing_factor: float = 2.5
     overrun: float = 0.075
+    foot_overrun_factor: float = 2 / 3
+    seam_overlap_factor: float = 2 / 3
+    spray_turnarounds: bool = True
     embed_arches: bool = True
     embed_speed: float = 0.3
     sample_step: float = 0.02
@@ -71,8 +84,10 @@ class SprayParams:
             raise BadInput("spray.max_angle_deg", f"must be in [0, 60), got {self.max_angle_deg}")
         if self.dt > 0.02:
             raise BadInput("spray.dt", f"must be at most 0.02 s, got {self.dt}")
-        if self.overrun < 0 or self.keep_off < 0:
-            raise BadInput("spray.overrun/keep_off", "must be >= 0")
+        for k in ("overrun", "foot_overrun_factor", "seam_overlap_factor", "keep_off"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise BadInput(f"spray.{k}", f"must be a number >= 0, got {v!r}")
         if self.min_speed > self.max_speed:
             raise BadInput("spray.min_speed", "must be <= max_speed")
 
@@ -85,6 +100,16 @@ class SprayParams:
     def spacing(self) -> float:
         """Distance between neighbouring lines of one layer [m]."""
         return self.spacing_factor * self.sigma_ref
+
+    @property
+    def foot_overrun(self) -> float:
+        """How far the lowest line of each wall aims past the area's foot [m]."""
+        return self.foot_overrun_factor * self.sigma_ref
+
+    @property
+    def seam_overlap(self) -> float:
+        """How far lines run past the middle of an arch that ends the job [m]."""
+        return self.seam_overlap_factor * self.sigma_ref
 
     @property
     def layers(self) -> int:

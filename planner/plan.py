@@ -188,13 +188,19 @@ def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarr
     return [r for r in runs if r[1] - r[0] >= 5]
 
 
-def _keep_off_runs(runs: list, clearance: Clearance, keep_off: float) -> list:
-    """Split runs where the nozzle or boom would come closer than ``keep_off`` to the surface."""
+def _keep_off_runs(runs: list, clearance: Clearance, keep_off: float, margin: float = 0.04) -> list:
+    """Split runs where the nozzle or boom would come closer than ``keep_off`` to the surface.
+
+    A run also ends only where ``margin`` [m] more is free: the boom is still moving there,
+    and the braking or turning move that follows must not carry it into the rock.
+    """
     out = []
     for s0, _s1, Q in runs:
         idx = np.unique(np.r_[np.arange(0, len(Q), 5), len(Q) - 1])
         c, _ = clearance.of(Q[idx])
+        c_all = np.interp(np.arange(len(Q)), idx, c)
         ok = np.interp(np.arange(len(Q)), idx, (c >= keep_off).astype(float)) > 0.999
+        roomy = c_all >= keep_off + margin
         k = 0
         while k < len(Q):
             if not ok[k]:
@@ -203,8 +209,13 @@ def _keep_off_runs(runs: list, clearance: Clearance, keep_off: float) -> list:
             j = k
             while j < len(Q) and ok[j]:
                 j += 1
-            if j - k >= 5:
-                out.append((s0 + k, s0 + j, Q[k:j]))
+            k1, j1 = k, j
+            while k1 < j1 and not roomy[k1]:
+                k1 += 1
+            while j1 > k1 and not roomy[j1 - 1]:
+                j1 -= 1
+            if j1 - k1 >= 5:
+                out.append((s0 + k1, s0 + j1, Q[k1:j1]))
             k = j
     return out
 
@@ -217,17 +228,78 @@ def _move_clear(move: Segment, clearance: Clearance, keep_off: float) -> bool:
     return bool(np.all(c >= keep_off))
 
 
+def _settle(segments: list, pending: dict | None, state: tuple) -> tuple:
+    """No turnaround follows the pending line after all: give it back its full end."""
+    if pending is None:
+        return state
+    segments[-1] = pending["untrimmed"].trimmed(segments[-1].start - pending["untrimmed"].start, 0.0)
+    return segments[-1].end_state()
+
+
+def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, clearance: Clearance,
+                      keep_off: float, robot: Robot, params: SprayParams) -> tuple[Segment, PassSegment] | None:
+    """The spray-on turnaround from the pending line's (shortened) end into ``seg``.
+
+    The turnaround lays Q t of material about the arch; the two lines it joins give up
+    v t of their length at that end between them (the pending line already gave ``tail``),
+    which keeps the layer's mass where it was. Returns (move, ``seg`` shortened at its start),
+    or None when the move would not keep off the surface.
+    """
+    prev_end = pending["untrimmed"].trimmed(0.0, pending["tail"]).end_state()
+    head = pending["tail"]
+    move = None
+    for _ in range(2):  # the move's time depends a little on where the next line starts
+        nxt = seg.trimmed(head, 0.0)
+        try:
+            move = ruckig_move(lim, prev_end, nxt.start_state(), area_id, "turnaround")
+        except SprayplanError:
+            return None
+        head = max(seg.speed * move.duration - pending["tail"], 0.0)
+    nxt = seg.trimmed(head, 0.0)
+    move = ruckig_move(lim, prev_end, nxt.start_state(), area_id, "turnaround")
+    if not _move_clear(move, clearance, keep_off) or not _turn_aims_well(move, robot, params):
+        return None
+    move.spray_on = True
+    return move, nxt
+
+
+def _turn_aims_well(move: Segment, robot: Robot, params: SprayParams, n: int = 9) -> bool:
+    """Whether the nozzle keeps its standoff and angle through a turnaround.
+
+    The surface under a turnaround is taken as the plane the two ends aim at, swept from one
+    to the other; half the verifier's tolerances must hold, so that rock it meets there
+    still passes.
+    """
+    t = np.linspace(0.0, move.duration, n)
+    q, _, _ = move.evaluate(t)
+    Ts = np.array([robot.T_base_frame(qk) for qk in q])
+    o, a = Ts[:, :3, 3], Ts[:, :3, 2]
+    tau = (t / max(move.duration, 1e-9))[:, None]
+    aim = (1 - tau) * (o[0] + params.standoff * a[0]) + tau * (o[-1] + params.standoff * a[-1])
+    ax = (1 - tau) * a[0] + tau * a[-1]
+    ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+    cosang = np.clip(np.sum(a * ax, axis=1), -1, 1)
+    height = np.sum((aim - o) * ax, axis=1)
+    ok_angle = np.degrees(np.arccos(cosang)).max() <= 0.5 * params.max_angle_deg
+    ok_standoff = np.abs(height / np.maximum(cosang, 1e-6) - params.standoff).max() <= 0.025
+    return bool(ok_angle and ok_standoff)
+
+
 def _safe_pose(ik: NozzleIK, surf: ProfileSurface, ax: tuple[float, float]) -> np.ndarray | None:
     """A rest pose inside the section, or None when the boom cannot get there.
 
-    The nozzle sits on the profile's centre, a metre before the bay, spraying along the axis.
+    The nozzle sits on the profile's centre before the bay, spraying along the axis (or, in a
+    narrow section, down or up); the first of these the boom reaches is taken.
     """
     uv = surf.profile_uv.mean(axis=0)
-    centre = uv[0] * surf.u + uv[1] * surf.w + (ax[0] - 1.0) * surf.axis
-    try:
-        return ik.solve(centre, surf.axis, restarts=8, pick="margin").q
-    except Unreachable:
-        return None
+    for back in (1.0, 2.0, 0.5, 0.0):
+        centre = uv[0] * surf.u + uv[1] * surf.w + (ax[0] - back) * surf.axis
+        for a in (surf.axis, -surf.w, surf.w):
+            try:
+                return ik.solve(centre, a, restarts=8, pick="margin").q
+            except Unreachable:
+                continue
+    return None
 
 
 def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, axis: np.ndarray,
@@ -285,7 +357,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     for (area, surf), ax in zip(fitted, spans, strict=True):
         # Where a neighbouring bay of this job shares an arch (its plane within a flange and a
         # half), both bays' lines end at the middle between the two planes.
-        lo, hi = ax[0] - params.overrun, ax[1] + params.overrun
+        # Arches that end the job: the lines reach seam_overlap past the arch's middle onto the
+        # neighbouring lining, so that the lining is full up to the arch.
+        lo, hi = ax[0] - params.overrun - params.seam_overlap, ax[1] + params.overrun + params.seam_overlap
         share = 2 * params.overrun + 0.1
         for o in spans:
             if o is ax:
@@ -305,13 +379,14 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                for p in full]
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
         # so that neighbouring bays tile the lining.
-        area_m2 = surf.profile_length * (hi - lo)
+        # (not the seam overlap past an arch that ends the job: that lining is the neighbour's).
+        area_m2 = surf.profile_length * (min(hi, ax[1] + params.overrun) - max(lo, ax[0] - params.overrun))
         plans.append((area, surf, ax, passes, area_m2))
     total_passes = sum(sum(1 for q in p[3] if q.kind != 'fallback') for p in plans)
 
     all_points = (np.concatenate([a.points for a in areas]) if keep_off_points is None
                   else np.asarray(keep_off_points, float))
-    clearance = Clearance(robot, all_points, cap=params.keep_off + 0.05)  # only violations matter here
+    clearance = Clearance(robot, all_points, cap=params.keep_off + 0.1)  # only near misses matter here
     segments: list[Segment] = []
     reports = []
     if home is not None:
@@ -321,7 +396,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     q_prev: np.ndarray | None = home
     done = 0
     # Lean at most 90 % of the allowed angle: the verifier measures against its own smoothed normal.
-    tilts = [0.0, 0.45 * math.radians(params.max_angle_deg), 0.9 * math.radians(params.max_angle_deg)]
+    m_a = math.radians(params.max_angle_deg)
+    tilts = [0.0, 0.45 * m_a, 0.9 * m_a]
+    pending = None       # the last line, its end shortened for a turnaround that may follow
+    last_turn = 1.0      # duration of the last spray-on turnaround [s] (a first guess)
+    n_turns = 0
+    line_pitch = params.spacing
     for area, surf, _ax, passes, area_m2 in plans:
         speeds: dict[int, float] = {}
         unreachable = []
@@ -332,25 +412,24 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         first_seg = len(segments)
         safe = _safe_pose(ik, surf, _ax)
         skipped_pts, skipped_nrm = [], []
-        embed_ok = True
+        failed_sides: set[bool] = set()  # sides of the apex (s <= apex) whose embed pass failed
         use = [p for p in passes if p.kind != "fallback"]
-        fallback = [p for p in passes if p.kind == "fallback"]
+        fallback = {round(p.s, 6): p for p in passes if p.kind == "fallback"}
         queue = list(use)
         while queue:
             sp = queue.pop(0)
-            if sp.kind == "line" and sp.layer == 0 and not embed_ok and fallback:
-                # an embed pass failed: the first layer's lines run full length instead
-                queue = [p for p in queue if not (p.kind == "line" and p.layer == 0)]
-                sp = SprayPass(fallback[0].area_id, "line", 0, fallback[0].surface, fallback[0].normals,
-                               fallback[0].speed, fallback[0].s)
-                queue = [SprayPass(f.area_id, "line", 0, f.surface, f.normals, f.speed, f.s)
-                         for f in fallback[1:]] + queue
-                fallback = []
+            if sp.kind == "line" and sp.layer == 0 and (sp.s <= surf.s_apex) in failed_sides \
+                    and round(sp.s, 6) in fallback:
+                # that side's embed pass failed: its first-layer lines run full length instead
+                f = fallback.pop(round(sp.s, 6))
+                forward = np.dot(sp.surface[-1] - sp.surface[0], f.surface[-1] - f.surface[0]) > 0
+                sp = SprayPass(f.area_id, "line", 0, f.surface if forward else f.surface[::-1].copy(),
+                               f.normals if forward else f.normals[::-1].copy(), f.speed, f.s)
             best = None
             base_tilts = [0.8 * math.radians(params.max_angle_deg)] if sp.kind == "embed" else tilts
             for tilt in base_tilts:
                 O_noz, A = _nozzle_targets(sp, params.standoff, tilt, mount)
-                runs = _solve_pass(ik, O_noz, A, q_prev, max_jump)
+                runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:
                     best = (covered, tilt, O_noz, runs)
@@ -359,11 +438,10 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             covered, tilt, O_noz, runs = best
             mask = np.zeros(len(O_noz), bool)
             if sp.kind == "line" and sp.layer not in speeds:
-                v = (1 - params.rebound) * params.flow_rate_m3_s / (params.layer_thickness * params.spacing)
-                speeds[sp.layer] = float(np.clip(v, params.min_speed, params.max_speed))
-            runs = _keep_off_runs(runs, clearance, params.keep_off)
+                speeds[sp.layer] = float(np.clip(sp.speed, params.min_speed, params.max_speed))
             for s0, s1, Q in runs:
                 mask[s0:s1] = True
+                whole_head, whole_tail = s0 == 0, s1 == len(O_noz)
                 speed = speeds[sp.layer] if sp.kind == "line" else params.embed_speed
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
                 if seg.speed < 0.5 * speed:
@@ -380,32 +458,74 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     state = (home, zero, zero)
                 kind = "approach" if first_move else "between passes"
                 aid = -1 if first_move else area.id
+                turn = None
+                if (params.spray_turnarounds and sp.kind == "line" and whole_head and pending is not None
+                        and pending["key"] == (area.id, sp.layer) and abs(pending["s"] - sp.s) < 1.5 * line_pitch):
+                    turn = _spray_turnaround(lim, pending, seg, area.id, clearance, params.keep_off, robot, params)
+                if turn is not None:
+                    moves, seg = [turn[0]], turn[1]
+                    n_turns += 1
+                else:
+                    state = _settle(segments, pending, state)
+                pending = None
                 try:
-                    moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
-                    if not _move_clear(moves[0], clearance, params.keep_off) and safe is not None:
+                    if turn is not None:
+                        pass
+                    else:
+                        moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
+                    if turn is None and not _move_clear(moves[0], clearance, params.keep_off) and safe is None \
+                            and np.any(state[1]):
+                        # from speed, a time-optimal move may swing into the rock: brake first
+                        rest = (state[0], zero, zero)
+                        moves = [ruckig_move(lim, state, rest, aid, kind), ruckig_move(lim, rest, seg.start_state(),
+                                                                                      aid, kind)]
+                    if turn is None and not _move_clear(moves[-1], clearance, params.keep_off) and safe is not None:
                         # Through a rest pose in the middle of the section, chained state to state.
                         via = (safe, zero, zero)
                         moves = [ruckig_move(lim, state, via, aid, kind),
                                  ruckig_move(lim, via, seg.start_state(), aid, kind)]
+                        if not _move_clear(moves[0], clearance, params.keep_off) and np.any(state[1]):
+                            # from speed, a time-optimal move may swing into the rock: brake first
+                            rest = (state[0], zero, zero)
+                            moves = [ruckig_move(lim, state, rest, aid, kind), ruckig_move(lim, rest, via, aid, kind),
+                                     moves[1]]
                     if not all(_move_clear(m, clearance, params.keep_off) for m in moves):
                         raise SprayplanError("no move to this pass keeps the boom off the surface")
                 except SprayplanError as e:  # the move would cross a limit or the surface: skip the run
                     mask[s0:s1] = False
                     limit_skips.append(str(e))
                     continue
-                segments += [*moves, seg]
-                state = seg.end_state()
+                if params.spray_turnarounds and sp.kind == "line" and whole_tail:
+                    # spray on into the turnaround that may follow: shorten this line's end by
+                    # half of what the last turnaround laid, the next line's start by the rest
+                    tail = 0.5 * seg.speed * last_turn
+                    segments += [*moves, seg.trimmed(0.0, tail)]
+                    pending = {"key": (area.id, sp.layer), "s": sp.s, "untrimmed": seg, "tail": tail}
+                else:
+                    segments += [*moves, seg]
+                state = segments[-1].end_state()
+                if turn is not None:
+                    last_turn = turn[0].duration
                 q_prev = state[0]
                 n_pass += 1
                 if sp.kind != "embed":
                     max_tilt = max(max_tilt, tilt)
             if sp.kind == "embed" and mask.mean() < 0.8:  # most of an embed pass is lost
-                embed_ok = False
+                mid = sp.surface[len(sp.surface) // 2]
+                s_mid = float(surf.s_of_point[np.argmin(np.sum((surf.points - mid) ** 2, axis=1))])
+                failed_sides.add(s_mid <= surf.s_apex)
             if not mask.all():
                 miss = ~mask
                 pts = sp.surface[miss]
-                length = float(np.count_nonzero(miss)) * params.sample_step
-                width = params.spacing if sp.kind == "line" else params.sigma_ref
+                # lost length along the bay (not over the seams) times the band the pass lays
+                xm = pts @ surf.axis
+                length = float(np.count_nonzero((xm >= _ax[0] - params.overrun) & (xm <= _ax[1] + params.overrun))
+                               ) * params.sample_step
+                width = params.sigma_ref
+                if sp.kind == "line":  # its band of the profile, inside the area (not past a foot)
+                    lo_s, hi_s = max(sp.s - params.spacing / 2, surf.s_range[0]), min(sp.s + params.spacing / 2,
+                                                                                     surf.s_range[1])
+                    width = max(hi_s - lo_s, 0.0)
                 unreachable.append({
                     "kind": sp.kind,
                     "area_m2": round(length * width, 4),
@@ -419,6 +539,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             done += 1
             if on_progress:
                 on_progress(done, total_passes)
+        state = _settle(segments, pending, state)
+        pending = None
         bay_segments = segments[first_seg:]
         t_bay = sum(s.duration for s in bay_segments)
         t_spray = sum(s.duration for s in bay_segments if s.spray_on)

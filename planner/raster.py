@@ -68,28 +68,47 @@ def _smooth(P: np.ndarray, N: np.ndarray, step: float, length: float) -> tuple[n
     return Ps, Ns / np.linalg.norm(Ns, axis=1, keepdims=True)
 
 
-def _line_s_values(surf: ProfileSurface, spacing: float, offset: float) -> list[np.ndarray]:
-    """Line positions s [m] per side of the apex, each ordered from its foot upward."""
-    s0, s1 = surf.s_range
-    s_all = np.arange(s0 + offset, s1 + 1e-9, spacing)
-    apex = surf.s_apex
-    low_side = s_all[s_all <= apex]            # foot at s0 -> apex
-    high_side = s_all[s_all > apex][::-1]      # foot at s1 -> apex
-    return [side for side in (low_side, high_side) if len(side)]
+def _line_combs(surf: ProfileSurface, params: SprayParams) -> tuple[list[list[np.ndarray]], float]:
+    """Line positions s [m] of every layer, per side of the apex from its foot upward.
+
+    With two layers or more the lines of all layers form one comb, alternate lines going to
+    alternate layers, so that each layer's lines are a spacing apart and the next layer's
+    fall halfway between them. The comb runs ``foot_overrun`` past both feet, its pitch
+    stretched or shrunk a little so that it ends exactly there on both sides. Returns the
+    positions by layer and the realised spacing of one layer's lines.
+    """
+    s0, s1 = surf.s_range[0] - params.foot_overrun, surf.s_range[1] + params.foot_overrun
+    parity = 2 if params.layers > 1 else 1
+    pitch = params.spacing / parity
+    n = max(int(round((s1 - s0) / pitch)), 1)
+    comb = s0 + np.arange(n + 1) * ((s1 - s0) / n)
+    out = []
+    for layer in range(params.layers):
+        s_layer = comb[(layer % parity)::parity]
+        low = s_layer[s_layer <= surf.s_apex]           # foot at s0 -> apex
+        high = s_layer[s_layer > surf.s_apex][::-1]     # foot at s1 -> apex
+        out.append([side for side in (low, high) if len(side)])
+    return out, parity * (s1 - s0) / n
 
 
 def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float],
                   params: SprayParams, x_ends: tuple[float, float] | None = None) -> list[SprayPass]:
     """The ordered spray passes of one bay (before IK; poses follow from the normals).
 
-    Lines run from ``x_ends[0]`` to ``x_ends[1]`` (default: each arch plane plus ``overrun``);
+    Lines run from ``x_ends[0]`` to ``x_ends[1]`` (default: each arch plane plus ``overrun``
+    and ``seam_overlap``); across the profile they reach ``foot_overrun`` past each foot;
     the planner sets them to the middle of an arch that two bays of the job share, so that
     neighbouring bays' lines meet there whichever arch face perception reports.
     """
-    spacing = params.spacing
     step = params.sample_step
     radius = max(params.sigma_ref, 2 * step)
-    x0, x1 = x_ends if x_ends is not None else (arch_x[0] - params.overrun, arch_x[1] + params.overrun)
+    if x_ends is None:
+        reach = params.overrun + params.seam_overlap
+        x_ends = (arch_x[0] - reach, arch_x[1] + reach)
+    x0, x1 = x_ends
+    combs, spacing = _line_combs(surf, params)
+    # the speed that lays one layer with the realised spacing
+    speed = (1 - params.rebound) * params.flow_rate_m3_s / (params.layer_thickness * spacing)
     # The first layer's lines leave a strip along each arch to the embed passes: an embed pass
     # lays (1 - rebound) Q / v_embed of material per metre of arch, which is the first layer's
     # thickness over a strip e wide.
@@ -114,15 +133,14 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                     P, N = _smooth(P, N, step, max(params.smoothing, params.sigma_ref))
                     out.append(SprayPass(area_id, "embed", 0, P, N, params.embed_speed,
                                          float("nan"), tuple(float(v) for v in lean)))
-        offset = spacing / 2 if layer % 2 == 0 else 0.0
         lx0, lx1 = (x0 + e, x1 - e) if layer == 0 else (x0, x1)
         nx = max(int(np.ceil((lx1 - lx0) / step)), 1) + 1
         xs = np.linspace(lx0, lx1, nx)
-        for side in _line_s_values(surf, spacing, offset):
+        for side in combs[layer]:
             for s in side:
                 P, N = surf.sample(xs, np.full(nx, s), radius, 2 * params.sigma_ref)
                 P, N = _smooth(P, N, step, params.smoothing)
-                p = SprayPass(area_id, "line", layer, P, N, params.pass_speed, float(s))
+                p = SprayPass(area_id, "line", layer, P, N, speed, float(s))
                 out.append(p if forward else p.reversed())
                 forward = not forward
     return out

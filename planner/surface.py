@@ -52,7 +52,8 @@ class ProfileSurface:
     def _tree(self) -> cKDTree:
         tree = self.__dict__.get("_kd")
         if tree is None:
-            tree = cKDTree(np.c_[self.x_of_point, self.s_of_point])
+            ok = self.inliers
+            tree = cKDTree(np.c_[self.x_of_point[ok], self.s_of_point[ok]])
             object.__setattr__(self, "_kd", tree)
         return tree
 
@@ -98,6 +99,40 @@ class ProfileSurface:
             object.__setattr__(self, "_r", r)
         return r
 
+    @property
+    def inliers(self) -> np.ndarray:
+        """Points whose normal is within 60 deg of the fitted profile's (cached, bool (N,)).
+
+        Points of another surface that perception let in (floor at a wall's foot, a cable)
+        face elsewhere: they take no part in the samples' depth and normals.
+        """
+        ok = self.__dict__.get("_in")
+        if ok is None:
+            _, nrm = self.profile_at(self.s_of_point)
+            n2 = np.c_[self.normals @ self.u, self.normals @ self.w]
+            ok = np.sum(n2 * nrm, axis=1) > 0.5
+            # and none from beyond a corner the profile was cut at (the floor's points there)
+            ok &= (self.s_of_point >= self.profile_s[0] - 0.05) & (self.s_of_point <= self.profile_s[-1] + 0.05)
+            if ok.sum() < 10:
+                ok = np.ones(len(self.points), bool)
+            object.__setattr__(self, "_in", ok)
+        return ok
+
+    def _points_at(self, x: np.ndarray, s: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """Surface points at (x, s) and the profile normals there (3-D), shape (K, 3) each."""
+        tree = self._tree()
+        depth = self._depth()[self.inliers]
+        lo, hi = self.x_of_point.min(), self.x_of_point.max()
+        q_clamped = np.c_[np.clip(x, lo, hi), np.clip(s, *self.s_range)]
+        idx_lists = tree.query_ball_point(q_clamped, radius)
+        _, nearest = tree.query(q_clamped, k=min(8, len(depth)))
+        r = np.array([np.median(depth[idx if len(idx) >= 4 else np.atleast_1d(nearest[i])])
+                      for i, idx in enumerate(idx_lists)])
+        prof, nrm = self.profile_at(s)
+        c = prof + r[:, None] * nrm
+        P = x[:, None] * self.axis + c[:, :1] * self.u + c[:, 1:] * self.w
+        return P, nrm[:, :1] * self.u + nrm[:, 1:] * self.w
+
     def sample(self, x: np.ndarray, s: np.ndarray, radius: float,
                normal_radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Surface points and smoothed unit normals at exactly (x, s) [m].
@@ -107,34 +142,26 @@ class ProfileSurface:
         (the nearest 8 where fewer): the rock's local depth, without the grid snapping a
         median of sparse points would bring. Beyond the area's x range the nearest data is
         extended; beyond its s range the profile continues along its end tangent. The normal
-        is the mean of the area normals within ``normal_radius`` [m] (default ``radius``) of
-        the sample in 3-D.
+        is the mean of the area's normals within ``normal_radius`` [m] (default ``radius``) of
+        the sample in 3-D (the footprint), its inliers only.
         """
         x = np.asarray(x, float)
         s = np.asarray(s, float)
-        tree = self._tree()
+        P, _ = self._points_at(x, s, radius)
         tree3 = self.__dict__.get("_kd3")
+        ok = self.inliers
+        pts, nrms = self.points[ok], self.normals[ok]
         if tree3 is None:
-            tree3 = cKDTree(self.points)
+            tree3 = cKDTree(pts)
             object.__setattr__(self, "_kd3", tree3)
-        lo, hi = self.x_of_point.min(), self.x_of_point.max()
-        q_clamped = np.c_[np.clip(x, lo, hi), np.clip(s, *self.s_range)]
-        idx_lists = tree.query_ball_point(q_clamped, radius)
-        _, nearest = tree.query(q_clamped, k=min(8, len(self.points)))
-        depth = self._depth()
-        r = np.array([np.median(depth[idx if len(idx) >= 4 else np.atleast_1d(nearest[i])])
-                      for i, idx in enumerate(idx_lists)])
-        prof, nrm = self.profile_at(s)
-        c = prof + r[:, None] * nrm
-        P = x[:, None] * self.axis + c[:, :1] * self.u + c[:, 1:] * self.w
         N = np.empty((len(P), 3))
         # Normals: the mean over a footprint-sized ball in 3-D around each sample (the surface
         # the jet meets), so that folds of the (x, s) map on rough rock do not mix far points.
         balls = tree3.query_ball_point(P, normal_radius if normal_radius else radius)
         for i, b in enumerate(balls):
             if len(b) < 3:
-                b = np.atleast_1d(tree3.query(P[i], k=min(8, len(self.points)))[1])
-            n = self.normals[b].mean(axis=0)
+                b = np.atleast_1d(tree3.query(P[i], k=min(8, len(pts)))[1])
+            n = nrms[b].mean(axis=0)
             N[i] = n / np.linalg.norm(n)
         return P, N
 
@@ -214,5 +241,32 @@ def fit_surface(points: np.ndarray, normals: np.ndarray, arch_planes: np.ndarray
     s_nodes = s_nodes - (s_nodes[0] - np.interp(tmid[0], t_len[order], s_pts[order]))
     heights = med @ np.array([0.0, 1.0])  # w coordinate of the profile
     s_apex = float(s_nodes[int(np.argmax(heights))])
+    # A corner at an end (the foot running into the floor) is cut from the profile: past the
+    # cut the profile continues straight along the wall, over the area's whole s range.
+    _, _, keep = _cut_corners(s_nodes, med)
     return ProfileSurface(axis, u, w, s_pts, P @ axis, (0.0, float(s_pts.max())),
-                          float(np.clip(s_apex, 0.0, s_pts.max())), P, N, s_nodes, med)
+                          float(np.clip(s_apex, 0.0, s_pts.max())), P, N, s_nodes[keep], med[keep])
+
+
+def _cut_corners(s_nodes: np.ndarray, med: np.ndarray, reach: float = 0.4,
+                 max_turn_deg: float = 15.0) -> tuple[float, float, np.ndarray]:
+    """Where the profile's ends turn into another surface (a wall's foot into the floor).
+
+    Within ``reach`` [m] of each end, a node whose tangent has turned more than
+    ``max_turn_deg`` from the tangent ``reach`` inside is a corner (a lining's own curvature
+    turns a few degrees over that length): the profile's nodes end before it. Returns the
+    kept s range of the nodes and their mask.
+    """
+    if len(s_nodes) < 5 or s_nodes[-1] - s_nodes[0] < 4 * reach:
+        return float(s_nodes[0]), float(s_nodes[-1]), np.ones(len(s_nodes), bool)
+    tan = np.gradient(med, s_nodes, axis=0)
+    ang = np.unwrap(np.arctan2(tan[:, 1], tan[:, 0]))
+    lim = np.radians(max_turn_deg)
+    lo_ref = np.interp(s_nodes[0] + reach, s_nodes, ang)
+    hi_ref = np.interp(s_nodes[-1] - reach, s_nodes, ang)
+    bad_lo = (s_nodes < s_nodes[0] + reach) & (np.abs(ang - lo_ref) > lim)
+    bad_hi = (s_nodes > s_nodes[-1] - reach) & (np.abs(ang - hi_ref) > lim)
+    s_lo = float(s_nodes[np.flatnonzero(bad_lo)[-1] + 1]) if bad_lo.any() else float(s_nodes[0])
+    s_hi = float(s_nodes[np.flatnonzero(bad_hi)[0] - 1]) if bad_hi.any() else float(s_nodes[-1])
+    keep = (s_nodes >= s_lo) & (s_nodes <= s_hi)
+    return s_lo, s_hi, keep

@@ -31,6 +31,9 @@ class VerifyReport:
         violations: kind -> count ("position", "velocity", "acceleration", "jerk",
             "consistency", "standoff", "angle", "keep_off", "no_surface").
         worst: kind -> worst ratio to its limit (or worst value [m] / [deg]).
+        off_edge: spray-on samples aimed just past the surface's edge (within a footprint,
+            2 sigma_ref: a seam overlap, below a foot), where there is no surface to judge the
+            geometry against; not a violation. Farther out a sample counts as "no_surface".
 
     """
 
@@ -39,6 +42,7 @@ class VerifyReport:
     spray_samples: int
     violations: dict = field(default_factory=dict)
     worst: dict = field(default_factory=dict)
+    off_edge: int = 0
 
     def summary(self) -> str:
         """One line per check."""
@@ -46,6 +50,9 @@ class VerifyReport:
                  f"{self.spray_samples} spray-on samples checked against the surface"]
         for k, v in self.worst.items():
             lines.append(f"  {k:<13} worst {v:.4g}   violations {self.violations.get(k, 0)}")
+        if self.violations.get("no_surface") or self.off_edge:
+            lines.append(f"  no surface    {self.violations.get('no_surface', 0)} samples; "
+                         f"{self.off_edge} just past the surface's edge (not judged)")
         return "\n".join(lines)
 
 
@@ -110,6 +117,7 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
     record("consistency", err / 10.0)
     spray_idx = np.flatnonzero(traj.spray_on)[::max(int(geometry_stride), 1)]
     checked = 0
+    off_edge = 0
     if robot is not None and surface_points is not None and len(spray_idx):
         P = np.asarray(surface_points, float)
         if P.ndim != 2 or P.shape[1] != 3 or len(P) < 10:
@@ -124,13 +132,18 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
             Nrm = np.asarray(surface_normals, float)
         so = float(standoff if standoff is not None else traj.spray.get("standoff", 1.5))
         sigma = float(traj.spray.get("sigma_ref", 0.15))
-        spacing = float(np.median(tree.query(P[:: max(len(P) // 500, 1)], k=2)[0][:, 1]))
-        so_err_l, ang_l, no_hit = [], [], 0
+        probe = P[:: max(len(P) // 500, 1)]
+        spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+        # points a footprint holds inside the surface (half of it at an edge)
+        full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
+        so_err_l, ang_l, no_hit, off_edge = [], [], 0, 0
         for c0 in range(0, len(spray_idx), 4000):  # in chunks: bounded memory on long jobs
-            so_err, ang, miss = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so, sigma, spacing)
+            so_err, ang, miss, edge = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so, sigma,
+                                                spacing, full)
             so_err_l.append(so_err)
             ang_l.append(ang)
             no_hit += miss
+            off_edge += edge
         so_err_a, ang_a = np.concatenate(so_err_l), np.concatenate(ang_l)
         worst["standoff"] = float(so_err_a.max()) if len(so_err_a) else 0.0
         viol["standoff"] = int(np.count_nonzero(so_err_a > standoff_tol))
@@ -145,12 +158,16 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         worst["keep_off"] = float(clear.min())
         viol["keep_off"] = int(np.count_nonzero(clear < keep_off))
     ok = all(v == 0 for v in viol.values())
-    return VerifyReport(ok, len(q), checked, viol, worst)
+    return VerifyReport(ok, len(q), checked, viol, worst, off_edge)
 
 
 def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
-              so: float, sigma: float, spacing: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """Standoff errors [m] and angles [deg] of the spray samples ``idx``, and how many met no surface."""
+              so: float, sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Standoff errors [m] and angles [deg] of the spray samples ``idx``.
+
+    Also returns how many met no surface and how many aimed at or just past its edge (a
+    footprint less than half on the surface, whose plane the edge's few points do not give).
+    """
     Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
     o, a = Ts[:, :3, 3], Ts[:, :3, 2]
     # The hit: of the surface points near the expected hit, the one nearest the axis.
@@ -162,10 +179,17 @@ def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np
     j = np.argmin(perp, axis=1)
     rows = np.arange(len(idx))
     hit_ok = perp[rows, j] <= max(3 * spacing, 0.05)
+    # A jet may aim just past the surface's edge (over a seam, below a foot): within a
+    # footprint (2 sigma_ref) of the edge that is planned; farther out it meets no surface.
+    near = ~hit_ok & (perp[rows, j] <= max(3 * spacing, 0.05, 2 * sigma))
     hit = nn[rows, j]
     # The surface the jet meets is the footprint's mean plane (points within 2 sigma_ref of
     # the hit): rock roughness below the footprint does not count as standoff error.
     ball = tree.query_ball_point(P[hit[hit_ok]], 2 * sigma)
+    on = np.array([len(b) >= 0.5 * full for b in ball], bool)
+    edge = int(np.count_nonzero(~on))
+    ball = [b for b, k in zip(ball, on, strict=True) if k]
+    hit_ok[np.flatnonzero(hit_ok)[~on]] = False
     m_mean = np.array([P[b].mean(axis=0) for b in ball]).reshape(-1, 3)
     n_mean = np.array([Nrm[b].mean(axis=0) for b in ball]).reshape(-1, 3)
     n_mean /= np.maximum(np.linalg.norm(n_mean, axis=1, keepdims=True), 1e-12)
@@ -175,4 +199,5 @@ def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np
     cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
     ang = np.degrees(np.arccos(cosang))
     dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
-    return np.abs(dist_plane / np.maximum(cosang, 1e-6) - so), ang, int(np.count_nonzero(~hit_ok))
+    return (np.abs(dist_plane / np.maximum(cosang, 1e-6) - so), ang,
+            int(np.count_nonzero(~hit_ok & ~near)) - edge, int(np.count_nonzero(near)) + edge)

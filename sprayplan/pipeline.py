@@ -291,13 +291,14 @@ def _scans_in_base(robot, joints, scans) -> np.ndarray:
 
 def _restat(cov, P, A, bays, params, traj, traj2):
     """Per-bay statistics of a summed thickness field (spray times of both trajectories)."""
-    from planner.coverage import BayCoverage, Coverage
+    from planner.coverage import BayCoverage, Coverage, bay_share
 
     target = params.target_thickness
     out = []
     for b, (x0, x1) in zip(cov.bays, bays, strict=True):
-        m = (P[:, 0] >= x0) & (P[:, 0] <= x1)
-        w, tb = A[m], cov.thickness[m]
+        share = bay_share(P[:, 0], x0, x1)
+        m = share > 0
+        w, tb = A[m] * share[m], cov.thickness[m]
         within = float(w[np.abs(tb - target) <= 0.1 * target].sum() / w.sum())
         out.append(BayCoverage(b.id, b.x_range, b.area_m2, float(np.average(tb, weights=w)), float(tb.min()),
                                float(tb.max()), within, b.spray_time_s, b.lower_bound_s))

@@ -90,3 +90,14 @@ def test_coverage_cli(tmp_path):
     assert set(b) >= {"id", "area_m2", "mean", "min", "max", "within_10pct", "spray_time_s", "lower_bound_s"}
     assert b["mean"] == pytest.approx(0.05, rel=0.15)
     assert out.with_suffix(".ply").is_file()
+
+
+def test_bay_share_counts_a_boundary_point_half_in_each_bay():
+    from planner.coverage import bay_share
+
+    x = np.round(np.arange(0.0, 2.0 + 1e-9, 0.1), 6)  # a grid with points on the boundaries
+    a = bay_share(x, 0.0, 1.0)
+    b = bay_share(x, 1.0, 2.0)
+    assert a[x == 1.0] == 0.5 and b[x == 1.0] == 0.5 and a[x == 0.0] == 0.5
+    # neighbouring bays tile the surface: no point counted twice
+    assert np.all(a + b <= 1.0) and (a + b).sum() == pytest.approx(len(x) - 1)

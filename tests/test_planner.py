@@ -50,16 +50,27 @@ def test_raster_order_bottom_up_zigzag_layers(bay):
         # zig-zag: consecutive lines run in opposite directions along x
         d = np.array([np.sign(sp.surface[-1, 0] - sp.surface[0, 0]) for sp in ls])
         assert np.all(d[1:] == -d[:-1])
-        # second layer: every line runs over the flange, past both arch planes by the overrun;
-        # first layer: the lines leave the strip along each arch that its embed pass lays
+        # second layer: every line runs over the flange, past both arch planes by the overrun
+        # and, the bay being the whole job here, onto the neighbouring lining by the seam
+        # overlap; first layer: the lines leave the strip along each arch that its embed pass lays
         e = 0.0 if layer else (1 - p.rebound) * p.flow_rate_m3_s / (p.embed_speed * p.layer_thickness)
+        reach = p.overrun + p.seam_overlap
         for sp in ls:
-            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - p.overrun + e, abs=1e-6)
-            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + p.overrun - e, abs=1e-6)
+            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - reach + e, abs=1e-6)
+            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + reach - e, abs=1e-6)
     s0 = sorted(sp.s for sp in lines if sp.layer == 0)
     s1 = sorted(sp.s for sp in lines if sp.layer == 1)
-    assert np.median(np.diff(s0)) == pytest.approx(p.spacing, rel=1e-6)
-    assert (s0[0] - s1[0]) == pytest.approx(p.spacing / 2, rel=1e-6)  # layers offset by half a spacing
+    # one comb over both layers, stretched to end foot_overrun past both feet
+    assert min(s0[0], s1[0]) == pytest.approx(surf.s_range[0] - p.foot_overrun, abs=1e-9)
+    assert max(s0[-1], s1[-1]) == pytest.approx(surf.s_range[1] + p.foot_overrun, abs=1e-9)
+    spacing = np.median(np.diff(s0))
+    assert spacing == pytest.approx(p.spacing, rel=0.02)
+    assert np.allclose(np.diff(s0), spacing) and np.allclose(np.diff(s1), spacing)
+    assert (s1[0] - s0[0]) == pytest.approx(spacing / 2, rel=1e-6)  # layers offset by half a spacing
+    # the speed lays one layer with the realised spacing: v * layer * spacing = (1 - rebound) Q
+    v = {sp.speed for sp in lines}
+    assert len(v) == 1
+    assert v.pop() * p.layer_thickness * spacing == pytest.approx((1 - p.rebound) * p.flow_rate_m3_s, rel=1e-9)
 
 
 def test_plan_verifies_with_zero_violations(boom, bay, planned):
@@ -76,13 +87,25 @@ def test_pass_speed_builds_the_layer(boom, bay, planned):
     p = SprayParams()
     segs = [s for s in planned.segments if isinstance(s, PassSegment)]
     layer1 = [s for s in segs if s.kind == "line" and s.layer == 1]
+    # the comb of lines is stretched a little to end foot_overrun past both feet
     v_expected = (1 - p.rebound) * p.flow_rate_m3_s / (p.layer_thickness * p.spacing)
-    assert all(s.speed == pytest.approx(v_expected, rel=1e-9) for s in layer1)
+    assert all(s.speed == pytest.approx(layer1[0].speed, rel=1e-9) for s in layer1)
+    assert layer1[0].speed == pytest.approx(v_expected, rel=0.02)
     assert p.min_speed <= v_expected <= p.max_speed
-    # total spray-on time deposits the target over the bay's lining (within 3 %)
+    # Total spray-on time (turnarounds included: they spray over the arch) deposits the target
+    # over what the lines cover: the bay's lining, the seam overlap past both arches (the bay
+    # is the whole job) and the foot overrun past both feet (within 4 %).
     bay_rep = planned.bays[0]
-    assert bay_rep.spray_time_s == pytest.approx(bay_rep.lower_bound_s, rel=0.04)
-    assert 0.8 < bay_rep.efficiency <= 1.0
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    span = bay.arch_x[1] - bay.arch_x[0] + 2 * p.overrun
+    covered = (span + 2 * p.seam_overlap) * (surf.profile_length + 2 * p.foot_overrun)
+    assert bay_rep.spray_time_s == pytest.approx(p.lower_bound_s(covered), rel=0.04)
+    assert bay_rep.area_m2 == pytest.approx(span * surf.profile_length, rel=1e-3)
+    # a one-bay job pays for its two seams: about 0.2 m of a 1 m bay lands on the neighbours
+    assert 0.75 < bay_rep.efficiency <= 1.0
+    # the turnarounds spray: all but the moves between sides, layers and embed passes
+    turns = [s for s in planned.segments if getattr(s, "kind", "") == "turnaround"]
+    assert len(turns) > 0.8 * len([s for s in segs if s.kind == "line"]) and all(s.spray_on for s in turns)
     # only the wall feet at floor level (the nozzle would be on the floor) may be out of reach
     lost = bay_rep.unreachable_m2
     assert lost < 0.02 * bay_rep.area_m2
@@ -182,3 +205,14 @@ def test_tighter_limits_are_never_faster(boom):
     assert slow.total_time_s >= fast.total_time_s
     assert math.isclose(slow.bays[0].spray_time_s, fast.bays[0].spray_time_s, rel_tol=0.05) or \
         slow.bays[0].slowed
+
+
+def test_samples_lie_where_asked_on_a_coarse_point_grid():
+    # the rock of the simulator: a 0.1 m grid; lines a spacing apart must land a spacing apart
+    coarse = synth_bay(10.075, 10.925, step=0.1, noise=0.0)
+    surf = fit_surface(coarse.points, coarse.normals, coarse.arch_planes)
+    s = np.arange(2.0, 6.0, 0.375)  # up the wall and into the crown
+    P, N = surf.sample(np.full(len(s), 10.5), s, 0.15, 0.3)
+    gaps = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    assert np.allclose(gaps, 0.375, atol=0.015), gaps
+    assert np.allclose(np.linalg.norm(N, axis=1), 1.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 
@@ -32,9 +34,26 @@ class PassSegment(Segment):
         self.layer = layer
         self.waypoints = Q
 
+    start: float = 0.0  # path length [m] where the segment begins on its spline
+
+    def trimmed(self, head: float, tail: float) -> PassSegment:
+        """The same pass, ``head`` [m] shorter at its start and ``tail`` [m] at its end.
+
+        Trims are clipped so that at least a quarter of the pass remains.
+        """
+        total = self.length
+        keep = 0.25 * total
+        head = float(np.clip(head, 0.0, total - keep))
+        tail = float(np.clip(tail, 0.0, total - keep - head))
+        out = copy.copy(self)
+        out.start = self.start + head
+        out.length = total - head - tail
+        out.duration = out.length / out.speed
+        return out
+
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities, accelerations at local times ``t`` [s]."""
-        sig = np.clip(np.asarray(t, float) * self.speed, 0.0, self.length)
+        sig = self.start + np.clip(np.asarray(t, float) * self.speed, 0.0, self.length)
         v = self.speed
         return self.spline(sig), self.spline(sig, 1) * v, self.spline(sig, 2) * v * v
 
