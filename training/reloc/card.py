@@ -46,9 +46,12 @@ def card_text(meta: dict, bench: dict | None) -> str:
         "- Held-out drive (bench): pose seed 900 and noise seeds 900000 + k, never used in training.",
         "",
         "## Training",
-        f"- Command: `{t['command']}` ({t['minutes']} min on {t['threads']} shared CPU threads).",
-        "- Loss: Huber terms of eq. 2 and 3 (lambda 0.5 on z, beta 20 m/rad on yaw, delta 1). Adam, lr 1e-3,",
-        "  inverse-time decay 2e-4 per step, batch 16 (as the seed).",
+        *([f"- Commands, resumed from one checkpoint ({t['minutes']} min in all on {t['threads']} shared CPU "
+            "thread(s)):"] + [f"  `{c}`" for c in t["runs"]] if t.get("runs") else
+          [f"- Command: `{t['command']}` ({t['minutes']} min on {t['threads']} shared CPU threads)."]),
+        "- Loss: Huber terms of eq. 2 and 3 (lambda 0.5 on z, beta on yaw: 20 m/rad unless `--beta` says",
+        "  otherwise, delta 1). Adam, lr 1e-3 unless `--lr` says otherwise, inverse-time decay 2e-4 per step",
+        "  (continued over a resumed run), batch 16 (as the seed).",
         f"- Final training loss (mean of the last steps): {t['final_loss']:.3f}.",
     ]
     if t.get("validation_median_m_deg"):
@@ -74,12 +77,11 @@ def card_text(meta: dict, bench: dict | None) -> str:
                   "CPU time (all threads) per scan."]
         reg, ref = sim["methods"].get("regressor"), sim["methods"].get("regressor+icp")
         if reg and ref:
-            ok = reg["median_m"] <= 1.0 and reg["median_deg"] <= 2.0
+            okm, okd = reg["median_m"] <= 1.0, reg["median_deg"] <= 2.0
             lines += ["", "## Targets (issue 10)",
-                      f"- Regressor alone, median <= 1.0 m and 2 deg: **{'met' if ok else 'not met'}** "
-                      f"({reg['median_m']:.2f} m, {reg['median_deg']:.2f} deg)" + ("" if ok else
-                      f": this model is undertrained ({t['steps']} steps in a {t['minutes']} min budget on a "
-                      "shared CPU); the loss was still falling."),
+                      f"- Regressor alone, median <= 1.0 m: **{'met' if okm else 'not met'}** "
+                      f"({reg['median_m']:.2f} m); <= 2 deg: **{'met' if okd else 'not met'}** "
+                      f"({reg['median_deg']:.2f} deg).",
                       f"- Regressor + ICP within 0.5 m for >= 95 %: {ref['within_0.5m']:.0%}; wrong confident "
                       f"poses: {ref['wrong_confident']} (failures are reported as not localised).",
                       f"- Regressor <= 20 ms: {reg['median_cpu_ms']:.1f} CPU ms; with refinement <= 100 ms: "
