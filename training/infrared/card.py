@@ -10,8 +10,8 @@ def _set_args(step: dict) -> str:
     name = step.get("train_set")
     if name is None:  # the first stages, before the larger set: 100 scenes of 6 frames
         return "--train-scenes 100 --obstacle-scenes 0"
-    scenes, extra = name.removeprefix("ir_train_").removesuffix(".npz").split("_")
-    return f"--train-scenes {scenes} --obstacle-scenes {extra}"
+    scenes, extra, *length = name.removeprefix("ir_train_").removesuffix(".npz").split("_")
+    return f"--train-scenes {scenes} --obstacle-scenes {extra}" + (f" --length-scenes {length[0]}" if length else "")
 
 
 def _commands(schedule: list[dict]) -> list[str]:
@@ -36,7 +36,9 @@ def _train_sets(m: dict) -> str:
     text = {"--train-scenes 100 --obstacle-scenes 0": "600 frames (100 scenes x 6, seed 1) for the first stages",
             "--train-scenes 250 --obstacle-scenes 100": "2100 frames for the last (the same seed-1 scenes "
             "extended to 250, plus 100 scenes that draw boards and bottles twice as often: 3357 boxes, "
-            "753 person, 766 machine, 1838 obstacle)"}
+            "753 person, 766 machine, 1838 obstacle)",
+            "--train-scenes 250 --obstacle-scenes 100 --length-scenes 100": "2700 frames for the last (those 2100 "
+            "and 100 scenes in tunnels 14-30 m long, so that the face stands at other distances than 20 m)"}
     return "; ".join(text.get(a, a) for a in seen)
 
 

@@ -45,11 +45,14 @@ def _scene_frames(job) -> tuple[list, ...]:
 
     seed, frames = job[:2]
     kinds = job[2] if len(job) > 2 and job[2] is not None else KIND_NAMES
+    lengths = job[3] if len(job) > 3 else None
     rng = np.random.default_rng(seed)
     width = float(rng.uniform(7.0, 10.0))
     n = int(rng.choice([0, 1, 2, 2, 3, 3, 4]))
     obstacles = random_obstacles(rng, n, (4.5, 15.5), width / 2, kinds=tuple(kinds))
-    scene = sim.load_scene({"seed": int(seed % 2**31), "tunnel": {"width": width, "length": 20.0,
+    # the face at the far end: 20 m unless a range is given (drawn last: the default sets keep their seeds)
+    length = 20.0 if lengths is None else float(np.random.default_rng(seed + 7).uniform(*lengths))
+    scene = sim.load_scene({"seed": int(seed % 2**31), "tunnel": {"width": width, "length": length,
                                                                   "wall_height": float(rng.uniform(3.0, 4.5))},
                             "obstacles": [{"kind": o.kind, "position": list(o.position), "yaw": o.yaw}
                                           for o in obstacles]})
@@ -73,16 +76,18 @@ def _scene_frames(job) -> tuple[list, ...]:
 
 
 def render_ir_set(path: str | Path, scenes: int, frames: int, seed: int, workers: int = 2,
-                  kinds: tuple[str, ...] | None = None, first_scene: int = 0) -> Path:
+                  kinds: tuple[str, ...] | None = None, first_scene: int = 0,
+                  lengths: tuple[float, float] | None = None) -> Path:
     """Render ``scenes`` x ``frames`` images into one ``.npz`` (images, boxes, classes, counts, kinds, contrast).
 
     Scene ``s`` has the seed ``seed * 100003 + s`` for s in ``first_scene .. first_scene + scenes - 1``,
     so a larger set of the same ``seed`` begins with the smaller one. ``kinds``: the obstacle kinds
-    drawn (uniformly, repeats weight a kind; default all four once).
+    drawn (uniformly, repeats weight a kind; default all four once). ``lengths``: a (min, max)
+    tunnel length [m] (where the face stands; default 20 m).
     """
     from concurrent.futures import ProcessPoolExecutor
 
-    jobs = [(seed * 100003 + s, frames, kinds) for s in range(first_scene, first_scene + scenes)]
+    jobs = [(seed * 100003 + s, frames, kinds, lengths) for s in range(first_scene, first_scene + scenes)]
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:
             parts = list(ex.map(_scene_frames, jobs))

@@ -24,6 +24,7 @@ __all__ = ["evaluate", "main", "train"]
 CROP = (256, 192)
 # obstacle kinds of the extra training scenes: boards and bottles (class obstacle) twice as often
 OBSTACLE_HEAVY = ("person", "board", "bottle", "machine", "board", "bottle")
+LENGTHS = (14.0, 30.0)  # tunnel lengths [m] of the --length-scenes
 
 
 def _targets(boxes, classes, idx, offsets, size, torch):
@@ -150,7 +151,9 @@ def _sets(args, log) -> tuple[Path, Path, Path]:
     """The training, validation and test sets, rendered where missing (about 1.5 s a scene)."""
     from training.infrared.data import concat_ir_sets, render_ir_set
 
-    train = args.data / f"ir_train_{args.train_scenes}_{args.obstacle_scenes}.npz"
+    name = f"ir_train_{args.train_scenes}_{args.obstacle_scenes}"
+    name += f"_{args.length_scenes}" if args.length_scenes else ""
+    train = args.data / f"{name}.npz"
     val, test = args.data / "ir_val.npz", args.data / "ir_test.npz"
     if not train.is_file():
         log(f"rendering {train}")
@@ -159,6 +162,10 @@ def _sets(args, log) -> tuple[Path, Path, Path]:
             # scenes that draw boards and bottles twice as often (the weakest class)
             parts.append(render_ir_set(train.with_suffix(".b.npz"), args.obstacle_scenes, 6, seed=1,
                                        first_scene=args.train_scenes, kinds=OBSTACLE_HEAVY))
+        if args.length_scenes:
+            # tunnels of 14-30 m: the face at the far end at other distances than the 20 m of the rest
+            parts.append(render_ir_set(train.with_suffix(".c.npz"), args.length_scenes, 6, seed=1,
+                                       first_scene=args.train_scenes + args.obstacle_scenes, lengths=LENGTHS))
         concat_ir_sets(parts, train)
         for q in parts:
             q.unlink()
@@ -187,6 +194,8 @@ def main(argv=None) -> int:
     ap.add_argument("--train-scenes", type=int, default=250, help="scenes of 6 frames, all four kinds alike")
     ap.add_argument("--obstacle-scenes", type=int, default=100,
                     help="more scenes of 6 frames that draw boards and bottles twice as often")
+    ap.add_argument("--length-scenes", type=int, default=0,
+                    help="more scenes of 6 frames in tunnels 14-30 m long (the others are 20 m)")
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads (1: on a loaded 2-core machine 2 threads spin and run 10x slower)")
