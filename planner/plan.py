@@ -352,6 +352,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         mount = robot.T_base_frame(robot.neutral(), "boom_mount")[:3, 3]
 
     plans = []
+    line_ends: dict = {}
     fitted = [(a, fit_surface(a.points, a.normals, a.arch_planes)) for a in areas]
     spans = [_arch_coordinates(a, surf) for a, surf in fitted]
     for (area, surf), ax in zip(fitted, spans, strict=True):
@@ -370,18 +371,13 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 hi = 0.5 * (o[0] + ax[1])
         passes = (raster(area.id, surf, ax, params, (lo, hi)) if raster is raster_passes
                   else raster(area.id, surf, ax, params))
-        if raster is raster_passes and params.embed_arches:
-            # Full-length first-layer lines, used instead when an embed pass cannot be sprayed
-            # (its strip along the arch would otherwise stay bare).
-            full = [p for p in raster(area.id, surf, ax, params.replace(embed_arches=False), (lo, hi))
-                    if p.kind == "line" and p.layer == 0]
-            passes = passes + [SprayPass(p.area_id, "fallback", p.layer, p.surface, p.normals, p.speed, p.s)
-                               for p in full]
+
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
         # so that neighbouring bays tile the lining.
         # (not the seam overlap past an arch that ends the job: that lining is the neighbour's).
         area_m2 = surf.profile_length * (min(hi, ax[1] + params.overrun) - max(lo, ax[0] - params.overrun))
         plans.append((area, surf, ax, passes, area_m2))
+        line_ends[area.id] = (lo, hi)
     total_passes = sum(sum(1 for q in p[3] if q.kind != 'fallback') for p in plans)
 
     all_points = (np.concatenate([a.points for a in areas]) if keep_off_points is None
@@ -414,12 +410,16 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         skipped_pts, skipped_nrm = [], []
         failed_sides: set[bool] = set()  # sides of the apex (s <= apex) whose embed pass failed
         use = [p for p in passes if p.kind != "fallback"]
-        fallback = {round(p.s, 6): p for p in passes if p.kind == "fallback"}
+        fallback: dict | None = None  # full-length first-layer lines, made when an embed pass fails
         queue = list(use)
         while queue:
             sp = queue.pop(0)
             if sp.kind == "line" and sp.layer == 0 and (sp.s <= surf.s_apex) in failed_sides \
-                    and round(sp.s, 6) in fallback:
+                    and raster is raster_passes and fallback is None:
+                fallback = {round(p.s, 6): p for p in raster(area.id, surf, _ax, params.replace(embed_arches=False),
+                                                             line_ends[area.id]) if p.kind == "line" and p.layer == 0}
+            if sp.kind == "line" and sp.layer == 0 and (sp.s <= surf.s_apex) in failed_sides \
+                    and fallback and round(sp.s, 6) in fallback:
                 # that side's embed pass failed: its first-layer lines run full length instead
                 f = fallback.pop(round(sp.s, 6))
                 forward = np.dot(sp.surface[-1] - sp.surface[0], f.surface[-1] - f.surface[0]) > 0

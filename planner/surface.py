@@ -126,8 +126,9 @@ class ProfileSurface:
         q_clamped = np.c_[np.clip(x, lo, hi), np.clip(s, *self.s_range)]
         idx_lists = tree.query_ball_point(q_clamped, radius)
         _, nearest = tree.query(q_clamped, k=min(8, len(depth)))
-        r = np.array([np.median(depth[idx if len(idx) >= 4 else np.atleast_1d(nearest[i])])
-                      for i, idx in enumerate(idx_lists)])
+        nearest = np.atleast_2d(nearest.T).T if nearest.ndim == 1 else nearest
+        lists = [idx if len(idx) >= 4 else list(nearest[i]) for i, idx in enumerate(idx_lists)]
+        r = _segment_medians([depth[np.asarray(v, int)] for v in lists])
         prof, nrm = self.profile_at(s)
         c = prof + r[:, None] * nrm
         P = x[:, None] * self.axis + c[:, :1] * self.u + c[:, 1:] * self.w
@@ -164,6 +165,17 @@ class ProfileSurface:
             n = nrms[b].mean(axis=0)
             N[i] = n / np.linalg.norm(n)
         return P, N
+
+
+def _segment_medians(groups: list[np.ndarray]) -> np.ndarray:
+    """The median of each of many small arrays, in one sort."""
+    lens = np.array([len(g) for g in groups])
+    vals = np.concatenate(groups)
+    seg = np.repeat(np.arange(len(groups)), lens)
+    order = np.lexsort((vals, seg))
+    v = vals[order]
+    start = np.r_[0, np.cumsum(lens)[:-1]]
+    return 0.5 * (v[start + (lens - 1) // 2] + v[start + lens // 2])
 
 
 def _axis_from_planes(arch_planes: np.ndarray) -> np.ndarray:
