@@ -522,7 +522,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 length = float(np.count_nonzero((xm >= _ax[0] - params.overrun) & (xm <= _ax[1] + params.overrun))
                                ) * params.sample_step
                 width = params.sigma_ref
-                if sp.kind == "line":  # its band of the profile, inside the area (not past a foot)
+                if sp.kind == "line" and not math.isfinite(sp.s):  # a line of some other raster
+                    width = params.spacing
+                elif sp.kind == "line":  # its band of the profile, inside the area (not past a foot)
                     lo_s, hi_s = max(sp.s - params.spacing / 2, surf.s_range[0]), min(sp.s + params.spacing / 2,
                                                                                      surf.s_range[1])
                     width = max(hi_s - lo_s, 0.0)
