@@ -30,27 +30,54 @@ def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray, target: float,
-                   bays: list[tuple[float, float]], min_points: int = 50) -> tuple[list, float]:
-    """Spray areas of the parts measured under 90 % of the target, one per bay.
+                   bays: list[tuple[float, float]], min_area: float = 0.3, cell: float = 0.1) -> tuple[list, float]:
+    """Spray areas of the patches measured under 90 % of the target, and the deficit they need.
 
-    Returns the areas and the median deficit [m] they need.
+    Per bay, the points are mapped to (x, s) on the bay's own surface fit and binned on a
+    ``cell`` grid; connected thin cells form a patch, and a patch of at least ``min_area``
+    [m^2] becomes an area (its points, bounded by planes at its x extent). Scattered thin
+    points (the LiDAR's noise is as large as the +-10 % band) make no patch. Returns the areas
+    and the median deficit [m] over them.
     """
+    from scipy import ndimage
+
     from perception.area import SprayArea
+    from planner.surface import fit_surface
 
     under = np.isfinite(measured) & (measured < 0.9 * target)
     areas = []
     deficits = []
-    for k, (x0, x1) in enumerate(bays):
-        m = under & (points[:, 0] >= x0) & (points[:, 0] <= x1)
-        if m.sum() < min_points:
+    for x0, x1 in bays:
+        m = (points[:, 0] >= x0) & (points[:, 0] <= x1)
+        if m.sum() < 50 or not (under & m).any():
             continue
-        xs = points[m, 0]
-        a, b = float(xs.min()), float(xs.max())
-        if b - a < 0.1:
+        idx = np.flatnonzero(m)
+        planes = np.array([[1.0, 0, 0, -x0], [1.0, 0, 0, -x1]])
+        try:
+            surf = fit_surface(points[idx], normals[idx], planes)
+        except SprayplanError:
             continue
-        planes = np.array([[1.0, 0, 0, -a], [1.0, 0, 0, -b]])
-        areas.append(SprayArea(k, points[m], normals[m], (a, b), planes, 1.0))
-        deficits.append(target - measured[m])
+        gx = np.floor((surf.x_of_point - surf.x_of_point.min()) / cell).astype(int)
+        gs = np.floor(surf.s_of_point / cell).astype(int)
+        grid_n = np.zeros((gx.max() + 1, gs.max() + 1))
+        grid_u = np.zeros_like(grid_n)
+        np.add.at(grid_n, (gx, gs), 1)
+        np.add.at(grid_u, (gx, gs), under[idx])
+        thin = (grid_n > 0) & (grid_u > 0.5 * grid_n)
+        labels, n = ndimage.label(thin, structure=np.ones((3, 3)))
+        for k in range(1, n + 1):
+            comp = labels == k
+            if comp.sum() * cell * cell < min_area:
+                continue
+            near = ndimage.binary_dilation(comp)[gx, gs]
+            sel = idx[near]
+            xs = points[sel, 0]
+            a, b = float(xs.min()), float(xs.max())
+            if b - a < cell or len(sel) < 30:
+                continue
+            pl = np.array([[1.0, 0, 0, -a], [1.0, 0, 0, -b]])
+            areas.append(SprayArea(len(areas), points[sel], normals[sel], (a, b), pl, 1.0))
+            deficits.append(target - measured[idx[comp[gx, gs] & under[idx]]])
     deficit = float(np.median(np.concatenate(deficits))) if deficits else 0.0
     return areas, deficit
 
