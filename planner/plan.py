@@ -160,7 +160,12 @@ def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarr
                 max_jump: float) -> list[tuple[int, int, np.ndarray]]:
     """Reachable runs of a pass: (start, end exclusive, Q). Tries the fast path first."""
     try:
-        sol = ik.solve_path(O_noz, A, q0=q_prev, max_jump=max_jump)
+        # The pass starts a line spacing or more from where the boom is: its first target is
+        # solved warm-started from there (the same branch), then the path from that solution.
+        q_start = q_prev
+        if q_prev is not None:
+            q_start = ik.solve(O_noz[0], A[0], q0=q_prev, restarts=0, pick="first").q
+        sol = ik.solve_path(O_noz, A, q0=q_start, max_jump=max_jump)
         return [(0, len(O_noz), sol.q)]
     except Unreachable:
         pass
