@@ -34,10 +34,10 @@ def _train_sets(m: dict) -> str:
         if a not in seen:
             seen.append(a)
     text = {"--train-scenes 100 --obstacle-scenes 0": "600 frames (100 scenes x 6, seed 1) for the first stages",
-            "--train-scenes 250 --obstacle-scenes 100": "2100 frames for the last (the same seed-1 scenes "
+            "--train-scenes 250 --obstacle-scenes 100": "then 2100 frames (the same seed-1 scenes "
             "extended to 250, plus 100 scenes that draw boards and bottles twice as often: 3357 boxes, "
             "753 person, 766 machine, 1838 obstacle)",
-            "--train-scenes 250 --obstacle-scenes 100 --length-scenes 100": "2700 frames for the last (those 2100 "
+            "--train-scenes 250 --obstacle-scenes 100 --length-scenes 100": "then 2700 frames (those 2100 "
             "and 100 scenes in tunnels 14-30 m long, so that the face stands at other distances than 20 m)"}
     return "; ".join(text.get(a, a) for a in seen)
 
