@@ -27,8 +27,8 @@ def default_ir_model_path() -> Path:
 class InfraredDetector(ArchDetector):
     """Person / machine / obstacle boxes in an infrared image (defaults: the shipped model, 1 thread).
 
-    The default score threshold 0.4 is the model card's operating point (0.26 false boxes a frame
-    at 0.4, 0.86 at 0.3, on the simulated test set); boxes of different classes overlapping
+    The default score threshold 0.4 is the model card's operating point (0.27 false boxes a frame
+    at 0.4, 0.80 at 0.3, on the simulated test set); boxes of different classes overlapping
     by more than ``agnostic_iou`` are one thing, and only the best-scored is kept.
 
     One onnxruntime thread: the model needs about 5 ms of CPU per frame, and the other core of a
