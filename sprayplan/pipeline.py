@@ -190,7 +190,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         # a footprint (2 sigma_ref), not point by point.
         tree = cKDTree(bay_pts)
         smooth = np.array([np.nanmedian(measured[b]) if np.isfinite(measured[b]).any() else np.nan
-                           for b in tree.query_ball_point(bay_pts, 2 * params.sigma_ref)])
+                           for b in tree.query_ball_point(bay_pts, 4 * params.sigma_ref)])
         # normals of the thickness tool point from the before toward the after surface: inward
         t_areas, deficit = touch_up_areas(bay_pts, np.asarray(res.normals), smooth,
                                           params.target_thickness, [a.arch_x for a in areas])
@@ -201,8 +201,9 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         cov2 = cov
         traj2 = None
         if t_areas and deficit > 0.002:
+            # a patch lies inside lining that is already there: no overlap past its edges
             p2 = params.replace(target_thickness=max(deficit, 0.005), embed_arches=False,
-                                layer_max=max(deficit, 0.005))
+                                layer_max=max(deficit, 0.005), foot_overrun_factor=0.0, seam_overlap_factor=0.0)
             try:
                 plan2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts)
                 traj2 = plan2.trajectory
