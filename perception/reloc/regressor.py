@@ -37,6 +37,9 @@ class PoseRegressor:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+        # no busy-waiting of the pool's threads after a run: they would take the cores the ICP
+        # that follows needs (on 2 cores the refinement's CPU time rose by a third)
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own Fail / InvalidGraph types
