@@ -21,6 +21,8 @@ import time
 
 import numpy as np
 
+from tests.fusion_scores import pooled_scores
+
 RUNS = 30
 
 
@@ -29,29 +31,6 @@ def _calib(cs):
 
     c = cs.calib
     return Calibration(CameraModel(c["K"], c["dist"], c["width"], c["height"]), c["T_lidar_camera"])
-
-
-def _scores(cs, results):
-    from sim.materials import Material
-
-    hit = n_true = n_found = 0
-    for scan, r in zip(cs.scans, results, strict=True):
-        pw = scan.points_world()
-        rock = np.isin(scan.material, [Material.ROCK, Material.SHOTCRETE])
-        seen = np.zeros(len(pw), bool)
-        if r.projection is not None:
-            seen[r.projection.index] = True
-        for b in r.bays:
-            x = np.median(pw[b.raw_index, 0])
-            x0, x1 = min((t["x_range"] for t in cs.truth["bays"]), key=lambda t: abs(np.mean(t) - x))
-            truth = rock & seen & (pw[:, 0] > x0) & (pw[:, 0] < x1)
-            found = np.zeros(len(pw), bool)
-            found[b.raw_index] = True
-            found &= seen  # the seed's metric: in view (ours also takes the bay's rock beyond the image)
-            hit += np.count_nonzero(found & truth)
-            n_true += truth.sum()
-            n_found += found.sum()
-    return hit / max(n_true, 1), hit / max(n_found, 1)
 
 
 def main() -> None:
@@ -113,7 +92,7 @@ def main() -> None:
                                     frame="base_link", config=cfg,
                                     **({"detector": detector} if detector else {"boxes": i.boxes}))
                    for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
-            o, p = _scores(cs, res)
+            o, p = pooled_scores(cs, res)
             areas, _ = merge_captures(res)
             ax = np.array([a["x"] for a in cs.truth["arches"]])
             err = [abs(x - ax[np.argmin(np.abs(ax - x))]) * 100 for a in areas for x in a.arch_x]

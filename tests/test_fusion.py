@@ -23,6 +23,7 @@ from perception.fusion import (
     project_cloud,
     voxel_merge,
 )
+from tests.fusion_scores import pooled_scores
 from tests.tolerances import TOL
 
 SEED = 11  # not the seed of any example scene or training default
@@ -58,51 +59,19 @@ def _perceive(cs, k, robot, cfg):
                             config=cfg)
 
 
-def _scores(cs, results, whole_scan=False):
-    """Pooled (overlap, precision) over every bay found.
-
-    The seed's metric (default): truth = rock points of that bay in view, found = the bay's
-    points in view. ``whole_scan``: truth = the bay's rock points anywhere in the scan, found =
-    all the bay's points (ours reaches beyond the image).
-    """
-    from sim.materials import Material
-
-    hit = n_true = n_found = 0
-    for scan, r in zip(cs.scans, results, strict=True):
-        pw = scan.points_world()
-        rock = np.isin(scan.material, [Material.ROCK, Material.SHOTCRETE])
-        if r.projection is None:  # fewer than two arches detected: nothing found, nothing claimed
-            continue
-        seen = np.zeros(len(pw), bool)
-        seen[r.projection.index] = True
-        if whole_scan:
-            seen[:] = True
-        for b in r.bays:
-            x = np.median(pw[b.raw_index, 0])
-            x0, x1 = min((t["x_range"] for t in cs.truth["bays"]), key=lambda t: abs(np.mean(t) - x))
-            truth = rock & seen & (pw[:, 0] > x0) & (pw[:, 0] < x1)
-            found = np.zeros(len(pw), bool)
-            found[b.raw_index] = True
-            found &= seen
-            hit += np.count_nonzero(found & truth)
-            n_true += truth.sum()
-            n_found += found.sum()
-    return hit / n_true, hit / n_found
-
-
 def test_frontal_overlap_and_precision_meet_the_targets(scenes):
     cs, runs = scenes["frontal"]
     for mode in ("lines", "ours"):
-        overlap, precision = _scores(cs, runs[mode])
+        overlap, precision = pooled_scores(cs, runs[mode])
         assert overlap >= TOL["fusion_frontal_overlap"] and precision >= TOL["fusion_frontal_precision"], mode
 
 
 def test_ours_finds_each_bay_over_the_whole_profile(scenes):
     """The rings run round the profile; the camera sees a part: ours takes the bay from foot to foot."""
     cs, runs = scenes["frontal"]
-    overlap, precision = _scores(cs, runs["ours"], whole_scan=True)
+    overlap, precision = pooled_scores(cs, runs["ours"], whole_scan=True)
     assert overlap >= 0.95 and precision >= 0.95
-    o_img, _ = _scores(cs, runs["lines"], whole_scan=True)
+    o_img, _ = pooled_scores(cs, runs["lines"], whole_scan=True)
     assert o_img < 0.5  # the image alone sees well under half of each bay's rock in the scan
     areas, _ = merge_captures(runs["ours"])
     for a in areas[:2]:
@@ -114,13 +83,13 @@ def test_ours_finds_each_bay_over_the_whole_profile(scenes):
 
 def test_inclined_overlap_and_precision(scenes):
     cs, runs = scenes["inclined"]
-    overlap, precision = _scores(cs, runs["lines"])
+    overlap, precision = pooled_scores(cs, runs["lines"])
     # issue 6 asks 0.90 overlap here; the image selection reaches about 0.84 (docs/fusion.md)
     assert overlap >= TOL["fusion_inclined_overlap"] and precision >= TOL["fusion_inclined_precision"]
     # the refinement in the scan, trusted only where it confirms the image's planes, meets the
     # issue's inclined targets (0.97 / 0.97 here); the merged planes lie within 2.0 cm (the
     # issue's 2 cm, at its limit: the bound below leaves half a centimetre)
-    o_ours, p_ours = _scores(cs, runs["ours"])
+    o_ours, p_ours = pooled_scores(cs, runs["ours"])
     assert o_ours >= 0.90 and p_ours >= 0.95
     assert o_ours > overlap and p_ours >= precision - 0.01  # at least as good as the image selection
     areas, _ = merge_captures(runs["ours"])
@@ -149,8 +118,8 @@ def test_least_eigvec_matches_eigh():
 @pytest.mark.parametrize("name", ["frontal", "inclined"])
 def test_line_refinement_beats_the_boxes(scenes, name):
     cs, runs = scenes[name]
-    o_box, p_box = _scores(cs, runs["boxes"])
-    o_line, p_line = _scores(cs, runs["lines"])
+    o_box, p_box = pooled_scores(cs, runs["boxes"])
+    o_line, p_line = pooled_scores(cs, runs["lines"])
     assert o_line > o_box + 0.1  # boxes of curved arches cut into the bays
     assert p_box > 0.95 and p_line > 0.95
 
@@ -301,7 +270,7 @@ def test_frontal_with_the_shipped_detector(scenes, boom):
     results = [perceive_capture(s.points, i.image, calib, detector=det, frame="base_link",
                                 T_frame_lidar=boom.T_base_frame(q, "lidar"))
                for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
-    overlap, precision = _scores(cs, results)
+    overlap, precision = pooled_scores(cs, results)
     assert overlap >= TOL["fusion_frontal_overlap"] and precision >= TOL["fusion_frontal_precision"]
     areas, _ = merge_captures(results)
     arch_x = np.array([a["x"] for a in cs.truth["arches"]])
