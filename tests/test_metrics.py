@@ -104,3 +104,16 @@ def test_public_api_is_sorted_and_importable():
 
     assert list(pkg.__all__) == sorted(pkg.__all__)
     assert all(getattr(pkg, n) is not None for n in pkg.__all__)
+
+
+def test_difficult_boxes_are_neither_positives_nor_false_positives():
+    from perception.metrics.average_precision import evaluate_detections
+
+    truth = {"a": [[0, 0, 10, 10], [50, 50, 60, 60]]}
+    dets = {"a": [([0, 0, 10, 10], 0.9), ([50, 50, 60, 60], 0.8)]}
+    plain = evaluate_detections(dets, truth)
+    hard = evaluate_detections(dets, truth, difficult={"a": [False, True]})
+    assert plain.positives == 2 and hard.positives == 1
+    assert hard.detections == 1 and hard.ap == pytest.approx(1.0)
+    # without the flag, missing the second box costs half the recall
+    assert evaluate_detections({"a": dets["a"][:1]}, truth).ap == pytest.approx(0.5)

@@ -46,11 +46,14 @@ def average_precision(recall: np.ndarray, precision: np.ndarray) -> float:
 
 
 def evaluate_detections(detections: Mapping[str, Sequence], truth: Mapping[str, Sequence],
-                        iou_threshold: float = 0.5) -> ClassAP:
+                        iou_threshold: float = 0.5,
+                        difficult: Mapping[str, Sequence[bool]] | None = None) -> ClassAP:
     """Evaluate one class.
 
     detections: image key -> sequence of ``(box [x1, y1, x2, y2], score)``;
     truth: image key -> sequence of boxes. Images missing from ``detections`` have none.
+    difficult: image key -> one bool per truth box; as in VOC, a difficult box is not a
+    positive, and a detection matched to it counts neither way.
     """
     rows = []
     for key, dets in detections.items():
@@ -59,17 +62,24 @@ def evaluate_detections(detections: Mapping[str, Sequence], truth: Mapping[str, 
     rows.sort(key=lambda r: -r[0])
     gt = {k: np.asarray(v, dtype=float).reshape(-1, 4) for k, v in truth.items()}
     used = {k: np.zeros(len(v), bool) for k, v in gt.items()}
-    positives = int(sum(len(v) for v in gt.values()))
-    tp = np.zeros(len(rows))
+    hard = {k: (np.asarray(difficult[k], bool).reshape(-1) if difficult is not None and k in difficult
+                else np.zeros(len(v), bool)) for k, v in gt.items()}
+    positives = int(sum((~h).sum() for h in hard.values()))
+    tp, keep = np.zeros(len(rows)), np.ones(len(rows), bool)
     for i, (_, key, box) in enumerate(rows):
         g = gt.get(key)
         if g is None or not len(g):
             continue
         iou = box_iou(box[None], g)[0]
         j = int(np.argmax(iou))
-        if iou[j] >= iou_threshold and not used[key][j]:
-            used[key][j] = True
-            tp[i] = 1
+        if iou[j] >= iou_threshold:
+            if hard[key][j]:
+                keep[i] = False
+            elif not used[key][j]:
+                used[key][j] = True
+                tp[i] = 1
+    tp = tp[keep]
+    rows = [r for r, k in zip(rows, keep, strict=True) if k]
     ctp = np.cumsum(tp)
     cfp = np.cumsum(1 - tp)
     rec = ctp / positives if positives else np.zeros(len(rows))

@@ -31,40 +31,19 @@ def map_with_difficult(detections: Mapping[str, Sequence], truth: Mapping[str, S
     detections: key -> [(box, score, class)]; truth: key -> [(box, class)]; difficult: key ->
     one bool per truth box. Returns the mean AP and per class {"ap", "positives", "ignored"}.
     """
-    from perception.metrics.average_precision import average_precision
-    from perception.metrics.iou import box_iou
+    from perception.metrics.average_precision import evaluate_detections
 
     if classes is None:
         classes = sorted({int(c) for v in truth.values() for _, c in v})
     out = {}
     for c in classes:
-        gt, hard, used = {}, {}, {}
+        gt, hard = {}, {}
         for k, v in truth.items():
             sel = [i for i, (_, cc) in enumerate(v) if int(cc) == c]
-            gt[k] = np.array([v[i][0] for i in sel], float).reshape(-1, 4)
-            hard[k] = np.array([bool(difficult[k][i]) for i in sel], bool)
-            used[k] = np.zeros(len(sel), bool)
-        rows = sorted(((float(s), k, np.asarray(b, float)) for k, v in detections.items() for b, s, cc in v
-                       if int(cc) == c), key=lambda r: -r[0])
-        positives = int(sum((~h).sum() for h in hard.values()))
-        tp, keep = np.zeros(len(rows)), np.ones(len(rows), bool)
-        for i, (_, k, box) in enumerate(rows):
-            g = gt.get(k)
-            if g is None or not len(g):
-                continue
-            iou = box_iou(box[None], g)[0]
-            j = int(np.argmax(iou))
-            if iou[j] >= iou_threshold:
-                if hard[k][j]:
-                    keep[i] = False
-                elif not used[k][j]:
-                    used[k][j] = True
-                    tp[i] = 1
-        tp = tp[keep]
-        ctp, cfp = np.cumsum(tp), np.cumsum(1 - tp)
-        rec = ctp / positives if positives else np.zeros(len(tp))
-        prec = ctp / np.maximum(ctp + cfp, np.finfo(float).eps)
-        out[c] = {"ap": average_precision(rec, prec) if positives else 0.0, "positives": positives,
-                  "ignored": int(sum(h.sum() for h in hard.values()))}
+            gt[k] = [v[i][0] for i in sel]
+            hard[k] = [bool(difficult[k][i]) for i in sel]
+        dets = {k: [(b, s) for b, s, cc in v if int(cc) == c] for k, v in detections.items()}
+        r = evaluate_detections(dets, gt, iou_threshold, difficult=hard)
+        out[c] = {"ap": r.ap, "positives": r.positives, "ignored": int(sum(sum(h) for h in hard.values()))}
     m = float(np.mean([r["ap"] for r in out.values()])) if out else 0.0
     return m, out
