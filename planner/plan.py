@@ -401,7 +401,6 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     tilts = [0.0, 0.45 * m_a, 0.9 * m_a]
     pending = None       # the last line, its end shortened for a turnaround that may follow
     last_turn = 1.0      # duration of the last spray-on turnaround [s] (a first guess)
-    n_turns = 0
     line_pitch = params.spacing
     for area, surf, _ax, passes, area_m2 in plans:
         speeds: dict[int, float] = {}
@@ -469,14 +468,11 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     turn = _spray_turnaround(lim, pending, seg, area.id, clearance, params.keep_off, robot, params)
                 if turn is not None:
                     moves, seg = [turn[0]], turn[1]
-                    n_turns += 1
                 else:
                     state = _settle(segments, pending, state)
                 pending = None
                 try:
-                    if turn is not None:
-                        pass
-                    else:
+                    if turn is None:
                         moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
                     if turn is None and not _move_clear(moves[0], clearance, params.keep_off) and safe is None \
                             and np.any(state[1]):
