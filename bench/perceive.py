@@ -1,8 +1,9 @@
 """Perception of one capture (one VLP-16 scan, one 640x480 image) after loading, per stage.
 
 Run ``taskset -c 0,1 python -m bench.perceive`` (2 cores; ``--truth-boxes``: the simulator's
-boxes instead of the detector's). Each timing row has the wall-clock median, the median CPU
-time of the process (both cores) and the load average when it ran. Four variants side by side
+boxes instead of the detector's). Each variant has a wall-clock row (median and slowest run,
+the load average when it ran, per-stage medians) and a CPU row (the process's CPU time, both
+cores, per stage: less sensitive to the other jobs on the machine than wall time). Four variants side by side
 in one run, on the same capture of the default (frontal) scene and of the inclined scene
 (seed 11): the seed's "without LSD" (the detector's boxes are the arches' edges), the seed's
 line refinement (one pair of lines per box, the two longest), ours in the image (tiles along
@@ -72,20 +73,27 @@ def main() -> None:
         for vname, cfg in variants.items():
             for _ in range(3):
                 perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
-            tot, cpu, stages = [], [], []
+            tot, cpu, stages, cpus = [], [], [], []
             for _ in range(RUNS):
                 t0, c0 = time.perf_counter(), time.process_time()
                 r = perceive_capture(pts, im.image, calib, T_frame_lidar=T, frame="base_link", config=cfg, **kw)
                 tot.append(time.perf_counter() - t0)
                 cpu.append(time.process_time() - c0)  # both cores' CPU time: less sensitive to the load
                 stages.append(r.times)
+                cpus.append(r.cpu_times)
             keys = dict.fromkeys(n for t in stages for n in t)
             rows[vname] = (np.median(tot) * 1e3, np.median(cpu) * 1e3, os.getloadavg()[0],
-                           {n: np.median([t.get(n, 0.0) for t in stages]) * 1e3 for n in keys})
-        names = list(dict.fromkeys(n for *_, st in rows.values() for n in st))
-        print(f"{'variant':24s} {'total':>7s} {'cpu':>7s} {'load':>5s} " + " ".join(f"{s:>9s}" for s in names))
-        for vname, (tot, cpu, ld, st) in rows.items():
-            print(f"{vname:24s} {tot:7.1f} {cpu:7.1f} {ld:5.1f} " + " ".join(f"{st.get(s, 0):9.2f}" for s in names))
+                           {n: np.median([t.get(n, 0.0) for t in stages]) * 1e3 for n in keys},
+                           {n: np.median([t.get(n, 0.0) for t in cpus]) * 1e3 for n in keys},
+                           np.max(tot) * 1e3)
+        names = list(dict.fromkeys(n for *_, st, _, _ in rows.values() for n in st))
+        print(f"{'variant':24s} {'':4s} {'total':>7s} {'max':>7s} {'load':>5s} " + " ".join(f"{s:>9s}" for s in names))
+        for vname, (tot, cpu, ld, st, sc, mx) in rows.items():
+            print(f"{vname:24s} wall {tot:7.1f} {mx:7.1f} {ld:5.1f} " + " ".join(f"{st.get(s, 0):9.2f}" for s in names))
+            print(f"{'':24s} cpu  {cpu:7.1f} {'':7s} {'':5s} " + " ".join(f"{sc.get(s, 0):9.2f}" for s in names))
+        tot, _, _, _, _, mx = rows["ours (+ scan)"]
+        print(f"ours: median {tot:.1f} ms (target 50), slowest of {RUNS} {mx:.1f} ms: a 10 Hz LiDAR "
+              + ("never waits" if mx < 100 else "WAITS (over its 100 ms period)"))
         print(f"ablation over {len(cs.scans)} captures: overlap / precision; arch_x error of merged areas [cm]")
         for vname, cfg in variants.items():
             res = [perceive_capture(s.points, i.image, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"),

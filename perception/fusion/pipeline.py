@@ -122,7 +122,8 @@ class CaptureResult:
     """What one capture gave.
 
     Arches in image order, their planes (None where not estimated), bays, the projection,
-    per-stage times [s] and, when no bay was found, the reason.
+    per-stage wall-clock times [s], when no bay was found the reason, notes, and per-stage CPU
+    times [s] of the process (all its threads; less sensitive than wall time to other jobs).
     """
 
     frame: str
@@ -133,6 +134,25 @@ class CaptureResult:
     times: dict[str, float]
     reason: str | None = None
     notes: list[str] = field(default_factory=list)
+    cpu_times: dict[str, float] = field(default_factory=dict)
+
+
+class _Clock:
+    """Per-stage wall and CPU times: ``lap(name)`` closes the stage begun at the previous lap."""
+
+    def __init__(self):
+        self.wall: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+        self.start()
+
+    def start(self) -> None:
+        self._t, self._c = time.perf_counter(), time.process_time()
+
+    def lap(self, name: str) -> None:
+        t, c = time.perf_counter(), time.process_time()
+        self.wall[name] = t - self._t
+        self.cpu[name] = c - self._c
+        self._t, self._c = t, c
 
 
 def _merge_boxes(boxes: np.ndarray, scores: np.ndarray, horizontal: bool,
@@ -328,8 +348,8 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
 
     """
     cfg = (config or FusionConfig()).validate()
-    times: dict[str, float] = {}
-    t = time.perf_counter()
+    clock = _Clock()
+    times = clock.wall
     cam = calib.camera
     img = np.asarray(image)
     if img.ndim not in (2, 3) or img.shape[0] != cam.height or img.shape[1] != cam.width:
@@ -342,7 +362,8 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     T = np.eye(4) if T_frame_lidar is None else np.asarray(T_frame_lidar, dtype=float)
 
     def empty(reason: str, arches=(), proj=None) -> CaptureResult:
-        return CaptureResult(frame, list(arches), [None] * len(arches), [], proj, times, reason)
+        return CaptureResult(frame, list(arches), [None] * len(arches), [], proj, times, reason,
+                             cpu_times=clock.cpu)
 
     if detector is not None:
         dets = detector.detect(img)
@@ -353,11 +374,10 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
         sc = np.ones(len(bx)) if scores is None else np.asarray(scores, dtype=float).reshape(-1)
     else:
         raise BadInput(source, "give a detector or boxes")
-    times["detect"] = time.perf_counter() - t
+    clock.lap("detect")
     if len(bx) == 0:
         return empty(f"{source}: no arch detected in the image")
 
-    t = time.perf_counter()
     horizontal = bool(np.sum((bx[:, 2] - bx[:, 0]) - (bx[:, 3] - bx[:, 1])) >= 0)
     bx, sc = _merge_boxes(bx, sc, horizontal, cfg.same_arch_overlap)
     if cfg.refine_lines:
@@ -367,13 +387,12 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     centre_c = [float(np.mean(e.bounds(np.array(e.a_range))[0] + e.bounds(np.array(e.a_range))[1]) / 2)
                 for e in arches]
     arches = [arches[i] for i in np.argsort(centre_c)]
-    times["lines"] = time.perf_counter() - t
+    clock.lap("lines")
     if len(arches) < 2:
         return empty(f"{source}: one arch only; a bay needs two adjacent arches", arches)
 
-    t = time.perf_counter()
     proj = project_cloud(pts, calib, cfg.min_depth)
-    times["project"] = time.perf_counter() - t
+    clock.lap("project")
     if len(pts) and proj.behind == len(pts):
         raise BadInput(calib_source, f"every one of the {len(pts)} LiDAR points of {source} is behind "
                                      "the camera; T_lidar_camera is wrong (camera_optical looks along "
@@ -381,7 +400,6 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     if len(proj.index) == 0:
         return empty(f"{source}: no LiDAR point lands in the image", arches, proj)
 
-    t = time.perf_counter()
     a, c = arches[0].from_image(proj.uv)
     inside, reach, lo, hi = [], [], [], []
     for e in arches:
@@ -404,9 +422,8 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
             notes.append(f"arches {i} and {i + 1} overlap in the image; no bay between them")
             continue
         candidates.append((i, np.flatnonzero(both & (c > hi[i]) & (c < lo[i + 1]))))
-    times["select"] = time.perf_counter() - t
+    clock.lap("select")
 
-    t = time.perf_counter()
     kept = []
     for i, cand in candidates:
         got = _cluster(pts, proj.index[cand], cfg)
@@ -414,19 +431,17 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
             notes.append(f"bay between arches {i} and {i + 1}: {got}")
             continue
         kept.append((i, i + 1, got[0], len(cand), got[1], got[2]))
-    times["cluster"] = time.perf_counter() - t
+    clock.lap("cluster")
 
-    t = time.perf_counter()
     bay_lidar = _with_normals(kept, cfg)
-    times["normals"] = time.perf_counter() - t
+    clock.lap("normals")
 
-    t = time.perf_counter()
     planes = _arch_planes(arches, [(i, raw, nc, p, n) for i, _, raw, nc, p, n in bay_lidar],
                           inside, lo, hi, a, c, pts, proj, calib, cfg)
-    times["planes"] = time.perf_counter() - t
+    clock.lap("planes")
 
     if cfg.refine_scan and bay_lidar:
-        t = time.perf_counter()
+        clock.start()
         up = np.linalg.inv(T)[:3, :3] @ np.array([0.0, 0.0, 1.0]) if T_frame_lidar is not None else None
         sa = scan_arches(pts, planes, [(i, j) for i, j, *_ in bay_lidar], cfg.scan, voxel=cfg.voxel,
                          view=calib.T_lidar_camera[:3, 2], up=up, max_up=cfg.max_up, d_th=cfg.d_th,
@@ -438,9 +453,8 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
             if sa.next_arches:
                 notes.append(f"{sa.next_arches} arch(es) beyond the image's found in the scan")
             bay_lidar = [(i, j, raw, ncand, p, n) for i, j, raw, ncand, p, n in sa.bays]
-        times["scan"] = time.perf_counter() - t
+        clock.lap("scan")
 
-    t = time.perf_counter()
     R, tr = T[:3, :3], T[:3, 3]
     bays = []
     for i, j, raw, ncand, p, n in bay_lidar:
@@ -452,9 +466,9 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
         score = min(s_i, s_j) * len(raw) / max(ncand, 1)
         bays.append(BayObservation(i, j, p @ R.T + tr, n @ R.T, raw, ncand, float(np.clip(score, 0, 1))))
     planes = [None if p is None else _transform_plane(p, T) for p in planes]
-    times["transform"] = time.perf_counter() - t
+    clock.lap("transform")
     reason = None if bays else f"{source}: no bay found (" + ("; ".join(notes) or "no points between arches") + ")"
-    return CaptureResult(frame, arches, planes, bays, proj, times, reason, notes)
+    return CaptureResult(frame, arches, planes, bays, proj, times, reason, notes, clock.cpu)
 
 
 def _cluster(pts: np.ndarray, raw: np.ndarray, cfg: FusionConfig):
