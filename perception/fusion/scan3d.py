@@ -166,10 +166,25 @@ def voxel_grid(P: np.ndarray, size: float, weights: np.ndarray | None = None):
     key = (g[:, 0] * dims[1] + g[:, 1]) * dims[2] + g[:, 2]
     _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
     inv = inv.reshape(-1)
-    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=float)
+    if weights is None:
+        cent = np.stack([np.bincount(inv, weights=P[:, j]) for j in range(3)], axis=1) / counts[:, None]
+        return inv, cent, counts
+    w = np.asarray(weights, dtype=float)
     cw = np.bincount(inv, weights=w)
     cent = np.stack([np.bincount(inv, weights=w * P[:, j]) for j in range(3)], axis=1) / cw[:, None]
-    return inv, cent, (counts if weights is None else cw)
+    return inv, cent, cw
+
+
+def scatter_matrices(d: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) sums of outer products over axis 1 of (N, K, 3) offsets.
+
+    Six products of (N, K) columns: several times faster than one 3-D einsum or matmul of tiny
+    matrices, and the same sums.
+    """
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    xx, yy, zz = (np.einsum("nk,nk->n", u, u) for u in (x, y, z))
+    xy, xz, yz = np.einsum("nk,nk->n", x, y), np.einsum("nk,nk->n", x, z), np.einsum("nk,nk->n", y, z)
+    return np.stack([xx, xy, xz, xy, yy, yz, xz, yz, zz], axis=1).reshape(-1, 3, 3)
 
 
 def pca_normals(P: np.ndarray, k: int, tree=None, towards: np.ndarray | None = None,
@@ -187,16 +202,18 @@ def pca_normals(P: np.ndarray, k: int, tree=None, towards: np.ndarray | None = N
     _, idx = tree.query(P, k=k)
     idx = idx.reshape(len(P), k)
     nb = P[idx]
-    d = nb - nb.mean(axis=1, keepdims=True)
-    n = least_eigvec(np.einsum("nki,nkj->nij", d, d))
+    n = least_eigvec(scatter_matrices(nb - nb.mean(axis=1, keepdims=True)))
     o = np.zeros(3) if towards is None else np.asarray(towards, dtype=float)
     n[np.einsum("ij,ij->i", o - P, n) < 0] *= -1
     return (n, idx) if return_index else n
 
 
-def _hits(tv, h, tc, cfg, reach_ok):
-    """Indices of hit voxels near offset tc, the robust core of them (within max_half_width of their median)."""
-    sel = np.flatnonzero((np.abs(tv - tc) < cfg.slab) & reach_ok & (h > cfg.min_height) & (h < cfg.max_height))
+def _hits(tv, cand, tc, cfg):
+    """Indices of hit voxels near offset tc, the robust core of them (within max_half_width of their median).
+
+    cand: (ascending) indices of the voxels standing ``min_height`` .. ``max_height`` out of their rock.
+    """
+    sel = cand[np.abs(tv[cand] - tc) < cfg.slab]
     if len(sel):
         sel = sel[np.abs(tv[sel] - np.median(tv[sel])) < cfg.max_half_width]
     return sel
@@ -240,8 +257,10 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     inv, V, cnt = voxel_grid(pts, voxel)
     tv = V @ n
     span = (tv > t_img[order[0]] - spacing - cfg.slab) & (tv < t_img[order[-1]] + spacing + cfg.slab)
-    dist_arch = np.min(np.abs(tv[:, None] - np.r_[t_img[order], ends][None, :]), axis=1)
-    ref_m = span & (dist_arch > cfg.exclude)
+    in_span = np.flatnonzero(span)
+    t_ex = np.r_[t_img[order], ends]
+    ref_m = np.zeros(len(V), bool)
+    ref_m[in_span] = np.min(np.abs(tv[in_span, None] - t_ex[None, :]), axis=1) > cfg.exclude
     if ref_m.sum() < 30:
         return "too few rock points between the arches"
     g_inv, C, _ = voxel_grid(V[ref_m], cfg.rock_voxel, weights=cnt[ref_m])
@@ -253,14 +272,16 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     rock[ref_m] = g_inv
     need = np.flatnonzero(span & ~ref_m)
     if len(need):
-        dist, nn = tree.query(V[need], distance_upper_bound=cfg.reach)
-        ok = np.isfinite(dist)
+        dist, nn = tree.query(V[need])  # (a distance_upper_bound makes cKDTree slower here)
+        ok = dist < cfg.reach
         rock[need[ok]] = nn[ok]
     has = rock >= 0
     h = np.full(len(V), np.nan)
     h[has] = np.einsum("ij,ij->i", V[has] - C[rock[has]], NC[rock[has]])
     near_rock = np.zeros(len(V), bool)  # known arches: hits within reach of the rock like before
     near_rock[has] = np.linalg.norm(V[has] - C[rock[has]], axis=1) < cfg.max_height + cfg.rock_voxel
+    standing = (h > cfg.min_height) & (h < cfg.max_height)  # NaN (no rock): False
+    cand_known = np.flatnonzero(standing & near_rock)
 
     t_arch = t_img.copy()
     half = np.full(len(planes), np.nan)
@@ -270,7 +291,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         found = {}
         scat = []
         for k in order:
-            sel = _hits(tv, h, t_arch[k], cfg, near_rock)
+            sel = _hits(tv, cand_known, t_arch[k], cfg)
             if len(sel) < cfg.min_hits:
                 continue
             found[k] = sel
@@ -307,10 +328,10 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
 
     n_next = 0
     if frontal and len(found) >= 2 and spacing > 2 * cfg.slab:
-        reach_ok = np.ones(len(V), bool)
+        cand_all = np.flatnonzero(standing)
         for end, sign in ((order[-1], 1.0), (order[0], -1.0)):
             tc = t_arch[end] + sign * spacing
-            sel = _hits(tv, h, tc, cfg, reach_ok)
+            sel = _hits(tv, cand_all, tc, cfg)
             if len(sel) and abs(np.median(tv[sel]) - tc) > cfg.next_tol:
                 continue  # not where an arch one spacing beyond would stand (rock at the reference's edge)
             if len(sel) < cfg.min_confirm:
@@ -327,13 +348,11 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
 
     hw = np.where(np.isfinite(half), half, np.nanmedian(half) if np.isfinite(half).any() else 0.075)
     fin = np.isfinite(t_arch)
-    near = np.min(np.abs(tv[:, None] - t_arch[None, fin]) - (hw[fin] + cfg.margin)[None, :], axis=1) < 0
+    t_fin, clear = t_arch[fin], hw[fin] + cfg.margin
     good = has.copy()
     if up is not None:
         good &= NC[np.maximum(rock, 0)] @ np.asarray(up, dtype=float) <= max_up  # facing up: the floor
     low = has & (np.nan_to_num(h, nan=np.inf) < cfg.rock_height)
-    point_order = np.argsort(inv, kind="stable")
-    starts = np.r_[0, np.cumsum(np.bincount(inv, minlength=len(V)))]
     bays = []
     for i, j in pairs:
         if not (np.isfinite(t_arch[i]) and np.isfinite(t_arch[j])):
@@ -341,10 +360,11 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         a, b = (i, j) if t_arch[i] < t_arch[j] else (j, i)
         if t_arch[b] - t_arch[a] <= hw[a] + hw[b] + 2 * cfg.margin:
             continue
-        between = (tv > t_arch[a]) & (tv < t_arch[b]) & (~near | low)
-        m = between & good
+        between = np.flatnonzero((tv > t_arch[a]) & (tv < t_arch[b]))
+        near = np.min(np.abs(tv[between, None] - t_fin[None, :]) - clear[None, :], axis=1) < 0
+        between = between[~near | low[between]]
         ncand = int(cnt[between].sum())
-        sel = np.flatnonzero(m)
+        sel = between[good[between]]
         if cnt[sel].sum() < min_points:
             continue
         # the seed's Euclidean clustering, on the bay's coarse rock voxels
@@ -354,19 +374,12 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         sel = sel[(sizes[labels] >= min_cluster_share * sizes.max())[cinv]]
         if cnt[sel].sum() < min_points:
             continue
-        raw = point_order[_ranges(starts[sel], starts[sel + 1])]  # the scan points of those voxels
-        bays.append((i, j, np.sort(raw), ncand, V[sel], NC[rock[sel]]))
+        keep = np.zeros(len(V), bool)
+        keep[sel] = True
+        raw = np.flatnonzero(keep[inv])  # the scan points of those voxels
+        bays.append((i, j, raw, ncand, V[sel], NC[rock[sel]]))
     samples = np.array([hits[k] if hits[k] > 0 else (abs(hits[k]) if k >= len(planes) or planes[k] is None
                         else planes[k].samples) for k in range(len(t_arch))])
     from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
                                           and planes[k].from_arch) for k in range(len(t_arch))])
     return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch)
-
-
-def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Concatenated ``arange(lo[i], hi[i])`` for all i, without a Python loop."""
-    ln = hi - lo
-    if not len(ln) or ln.sum() == 0:
-        return np.zeros(0, dtype=np.int64)
-    rep = np.repeat(lo - np.r_[0, np.cumsum(ln)[:-1]], ln)
-    return np.arange(ln.sum()) + rep
