@@ -31,6 +31,19 @@ def test_rendered_set_has_boxes(rendered):
         assert np.all(b >= -0.01) and np.all(b[:, [0, 2]] <= 640.01) and np.all(b[:, [1, 3]] <= 480.01)
 
 
+def test_arch_boxes_leave_out_corner_specks():
+    from training.render import arch_boxes
+
+    inst = np.full((48, 64), -1, np.int16)
+    inst[10:20, 5:30] = 0  # an arch split by a pipe in front: two large pieces, one box
+    inst[10:20, 34:60] = 0
+    inst[0, 0] = inst[47, 63] = inst[46, 1] = 0  # specks in the corners
+    inst[45:48, 60:64] = 1  # an arch seen only as a few corner pixels: no box
+    inst[30:40, 10:20] = 2
+    inst[47, 0] = 2
+    assert arch_boxes(inst).tolist() == [[5, 10, 60, 20], [10, 30, 20, 40]]
+
+
 def test_train_step_prune_export_quantize(rendered, tmp_path):
     from perception.detection import ArchDetector
     from training.export import export_onnx, quantize

@@ -11,6 +11,11 @@ Conditions: ``train`` (inclination within +-35 deg, dust 0..0.7 half of the time
 ``frontal`` (within +-8 deg, no dust), ``inclined_dusty`` (20..35 deg, dust 0.3..0.7).
 Seeds: every image's randomness follows from ``(seed, scene index)``; training and test
 sets are rendered with disjoint seeds (training/train.py fixes them).
+
+Labels: one box per arch around its visible pixels (``arch_boxes``), leaving out specks:
+where the lens distortion of a wide, strongly barrelled camera folds back in the image
+corners, a few scattered pixels there hit arches that are elsewhere or out of view, and the
+simulator's own boxes (every pixel counts) then span the whole image.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import numpy as np
 
 from kinematics.errors import BadInput
 
-__all__ = ["CONDITIONS", "random_camera_pose", "random_scene", "render_set"]
+__all__ = ["CONDITIONS", "arch_boxes", "random_camera_pose", "random_scene", "render_set"]
 
 CONDITIONS = {
     "train": {"incline_deg": (-35.0, 35.0), "dust": (0.0, 0.7), "dust_prob": 0.5},
@@ -102,6 +107,28 @@ def random_camera_pose(scene, rng: np.random.Generator, condition: str = "train"
     return T
 
 
+def arch_boxes(instance: np.ndarray, min_pixels: int = 20, min_share: float = 0.02) -> np.ndarray:
+    """(K, 4) [x1, y1, x2, y2] boxes [pixel edges] of the arches in an (H, W) instance map (-1: none).
+
+    Per arch, its 8-connected pieces of at least ``min_pixels`` and at least ``min_share`` of
+    its largest piece (a pipe or cable in front splits an arch into large pieces; the corner
+    specks are a few pixels each); an arch with no such piece has no box.
+    """
+    import cv2
+
+    boxes = []
+    for k in np.unique(instance[instance >= 0]):
+        n, _, stats, _ = cv2.connectedComponentsWithStats((instance == k).astype(np.uint8), connectivity=8)
+        area = stats[1:, cv2.CC_STAT_AREA]
+        keep = stats[1:][(area >= min_pixels) & (area >= min_share * area.max(initial=0))]
+        if not len(keep):
+            continue
+        x, y = keep[:, cv2.CC_STAT_LEFT], keep[:, cv2.CC_STAT_TOP]
+        boxes.append([x.min(), y.min(), (x + keep[:, cv2.CC_STAT_WIDTH]).max(),
+                      (y + keep[:, cv2.CC_STAT_HEIGHT]).max()])
+    return np.array(boxes, float).reshape(-1, 4)
+
+
 def _render_scene(job) -> list[tuple[str, np.ndarray, np.ndarray]]:
     from sim.world import SimWorld
 
@@ -112,7 +139,7 @@ def _render_scene(job) -> list[tuple[str, np.ndarray, np.ndarray]]:
     out = []
     for k in range(per_scene):
         img = world.image_at(random_camera_pose(scene, rng, condition), capture=k)
-        out.append((f"{seed}_{index:04d}_{k:02d}", img.image, img.boxes))
+        out.append((f"{seed}_{index:04d}_{k:02d}", img.image, arch_boxes(img.instance)))
     return out
 
 
