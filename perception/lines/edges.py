@@ -41,11 +41,15 @@ def edge_image(roi: np.ndarray) -> np.ndarray:
     """
     import cv2
 
-    hsv = to_hsv(roi)
-    channels = [hsv[..., 2]] if roi.ndim == 2 else [hsv[..., 1], hsv[..., 2]]
+    if roi.ndim == 2:  # grey: V is the grey value itself (and S, H are 0), no conversion needed
+        channels = [roi]
+    else:
+        hsv = to_hsv(roi)
+        channels = [hsv[..., 1], hsv[..., 2]]
     best = None
     for ch in channels:
         f = ch.astype(np.float32)
-        r = np.maximum(cv2.filter2D(f, -1, KERNEL_RISING), 0) + np.maximum(cv2.filter2D(f, -1, KERNEL_FALLING), 0)
+        # the falling kernel is the rising one negated: the two positive parts add up to |rising|
+        r = np.abs(cv2.filter2D(f, -1, KERNEL_RISING))
         best = r if best is None else np.maximum(best, r)
     return np.clip(best * 0.25, 0, 255).astype(np.uint8)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception.lines.edges import edge_image
-from perception.lines.segments import Line, detect_segments, merge_lines, nms_lines, to_lines
+from perception.lines.segments import Line, detect_segments, line_arrays, merge_arrays, nms_arrays, x_at_rows
 
 __all__ = ["ArchEdges", "LineConfig", "TileDebug", "box_edges", "refine_box"]
 
@@ -120,15 +120,19 @@ def _tiles(a0: float, a1: float, tile_px: float) -> np.ndarray:
     return np.c_[edges[:-1], edges[1:]]
 
 
-def _pick(lines: list[Line], a_mid: float, cfg: LineConfig) -> list[Line]:
-    """The two edges among lines after NMS (longest first)."""
+def _pick(lines: np.ndarray, a_mid: float, cfg: LineConfig) -> np.ndarray:
+    """The two edges among (L, 5) line rows after NMS (longest first)."""
     if cfg.pick == "longest" or len(lines) <= 2:
         return lines[:2]
-    long = [ln for ln in lines if ln.length >= cfg.outer_share * lines[0].length]
+    long = lines[lines[:, 2] >= cfg.outer_share * lines[0, 2]]
     if len(long) < 2:
         return lines[:2]
-    long.sort(key=lambda t: float(t.x_at(a_mid)))
-    return [long[0], long[-1]]
+    long = long[np.argsort(x_at_rows(long, a_mid), kind="stable")]
+    return long[[0, -1]]
+
+
+def _line(row: np.ndarray) -> Line:
+    return Line(*map(float, row))
 
 
 def box_edges(box, horizontal: bool, score: float = 1.0) -> ArchEdges:
@@ -166,21 +170,22 @@ def refine_box(image: np.ndarray, box, horizontal: bool | None = None, score: fl
         if horizontal:  # to the seed's orientation: arch along the rows
             roi = np.swapaxes(roi, 0, 1)
         seg = detect_segments(edge_image(np.ascontiguousarray(roi)))
-        lines = [ln.shifted(ci0, ai0) for ln in to_lines(seg, cfg.max_tilt)]
-        merged = merge_lines(lines, cfg.rho_tol, cfg.theta_tol)
+        merged = merge_arrays(line_arrays(seg, cfg.max_tilt, ci0, ai0), cfg.rho_tol, cfg.theta_tol)
         a_mid = 0.5 * (ta0 + ta1)
-        kept = _pick(nms_lines(merged, cfg.nms_px, a_mid), a_mid, cfg)
-        ok = len(kept) == 2 and sum(k.length for k in kept) >= cfg.min_cover * (ta1 - ta0)
+        kept = _pick(nms_arrays(merged, cfg.nms_px, a_mid), a_mid, cfg)
+        ok = len(kept) == 2 and kept[0, 2] + kept[1, 2] >= cfg.min_cover * (ta1 - ta0)
         if ok:
-            kept.sort(key=lambda t: float(t.x_at(a_mid)))
-            ok = float(kept[1].x_at(a_mid) - kept[0].x_at(a_mid)) >= cfg.min_width_px
-        lo.append(kept[0] if ok else None)
-        hi.append(kept[1] if ok else None)
+            kept = kept[np.argsort(x_at_rows(kept, a_mid), kind="stable")]
+            x = x_at_rows(kept, a_mid)
+            ok = float(x[1] - x[0]) >= cfg.min_width_px
+        lo.append(_line(kept[0]) if ok else None)
+        hi.append(_line(kept[1]) if ok else None)
         if keep_debug:
             segs = seg.copy()
             segs[:, [0, 2]] += ci0
             segs[:, [1, 3]] += ai0
-            debug.append(TileDebug((float(ta0), float(ta1)), segs, merged, kept))
+            debug.append(TileDebug((float(ta0), float(ta1)), segs, [_line(r) for r in merged],
+                                   [_line(r) for r in kept]))
     refined = np.array([v is not None for v in lo])
     if not refined.any():
         e = box_edges(box, horizontal, score)

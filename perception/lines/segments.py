@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Line", "detect_segments", "merge_lines", "nms_lines", "to_lines"]
+__all__ = ["Line", "detect_segments", "line_arrays", "merge_arrays", "merge_lines", "nms_arrays", "nms_lines",
+           "to_lines", "x_at_rows"]
 
 
 @dataclass(frozen=True)
@@ -59,24 +60,49 @@ def detect_segments(gray: np.ndarray) -> np.ndarray:
     return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float)
 
 
+def line_arrays(segments: np.ndarray, max_tilt: float = np.radians(30), dx: float = 0.0,
+                dy: float = 0.0) -> np.ndarray:
+    """(L, 5) ``[rho, theta, length, y0, y1]`` of the segments within ``max_tilt`` [rad] of vertical.
+
+    What ``to_lines`` gives, as one array (no object per segment), in coordinates shifted by
+    (dx, dy) as ``Line.shifted`` would.
+    """
+    S = np.asarray(segments, dtype=float).reshape(-1, 4)
+    x1, y1, x2, y2 = S.T
+    ddx, ddy = x2 - x1, y2 - y1
+    length = np.hypot(ddx, ddy)
+    theta = np.arctan2(-ddx, ddy)  # the normal (dy, -dx), rotated to (-pi/2, pi/2]
+    theta = np.where(theta <= -np.pi / 2, theta + np.pi, np.where(theta > np.pi / 2, theta - np.pi, theta))
+    ok = (length >= 1e-6) & (np.abs(theta) <= max_tilt)
+    theta, length, x1, y1, y2 = theta[ok], length[ok], x1[ok], y1[ok], y2[ok]
+    c, s = np.cos(theta), np.sin(theta)
+    rho = x1 * c + y1 * s
+    if dx or dy:
+        rho = rho + dx * c + dy * s
+    return np.c_[rho, theta, length, np.minimum(y1, y2) + dy, np.maximum(y1, y2) + dy]
+
+
 def to_lines(segments: np.ndarray, max_tilt: float = np.radians(30)) -> list[Line]:
     """Each segment as a ``Line``; only those within ``max_tilt`` [rad] of vertical."""
-    out = []
-    for x1, y1, x2, y2 in np.asarray(segments, dtype=float).reshape(-1, 4):
-        dx, dy = x2 - x1, y2 - y1
-        length = float(np.hypot(dx, dy))
-        if length < 1e-6:
-            continue
-        theta = np.arctan2(-dx, dy)  # the normal (dy, -dx), rotated to (-pi/2, pi/2]
-        if theta <= -np.pi / 2:
-            theta += np.pi
-        elif theta > np.pi / 2:
-            theta -= np.pi
-        if abs(theta) > max_tilt:
-            continue
-        rho = x1 * np.cos(theta) + y1 * np.sin(theta)
-        out.append(Line(float(rho), float(theta), length, float(min(y1, y2)), float(max(y1, y2))))
-    return out
+    return [Line(*map(float, row)) for row in line_arrays(segments, max_tilt)]
+
+
+def merge_arrays(lines: np.ndarray, rho_tol: float = 2.0, theta_tol: float = np.radians(3)) -> np.ndarray:
+    """``merge_lines`` on (L, 5) ``line_arrays`` rows; (M, 5) rows, longest first."""
+    L = np.asarray(lines, dtype=float).reshape(-1, 5)
+    groups: list[list[float]] = []  # per group: sum w, sum w rho, sum w theta, y0, y1
+    for rho, theta, w, y0, y1 in L[np.argsort(-L[:, 2], kind="stable")].tolist():
+        for g in groups:
+            if abs(g[1] / g[0] - rho) <= rho_tol and abs(g[2] / g[0] - theta) <= theta_tol:
+                g[0] += w
+                g[1] += w * rho
+                g[2] += w * theta
+                g[3], g[4] = min(g[3], y0), max(g[4], y1)
+                break
+        else:
+            groups.append([w, w * rho, w * theta, y0, y1])
+    out = np.array([[g[1] / g[0], g[2] / g[0], g[0], g[3], g[4]] for g in groups]).reshape(-1, 5)
+    return out[np.argsort(-out[:, 2], kind="stable")]
 
 
 def merge_lines(lines: list[Line], rho_tol: float = 2.0, theta_tol: float = np.radians(3)) -> list[Line]:
@@ -86,19 +112,26 @@ def merge_lines(lines: list[Line], rho_tol: float = 2.0, theta_tol: float = np.r
     are within ``rho_tol`` [px] and ``theta_tol`` [rad]; a group's line has the weighted mean
     rho and theta, the summed length and the union of the extents.
     """
-    groups: list[list[float]] = []  # per group: sum w, sum w rho, sum w theta, y0, y1
-    for ln in sorted(lines, key=lambda t: -t.length):
-        for g in groups:
-            if abs(g[1] / g[0] - ln.rho) <= rho_tol and abs(g[2] / g[0] - ln.theta) <= theta_tol:
-                g[0] += ln.length
-                g[1] += ln.length * ln.rho
-                g[2] += ln.length * ln.theta
-                g[3], g[4] = min(g[3], ln.y0), max(g[4], ln.y1)
-                break
-        else:
-            groups.append([ln.length, ln.length * ln.rho, ln.length * ln.theta, ln.y0, ln.y1])
-    merged = [Line(g[1] / g[0], g[2] / g[0], g[0], g[3], g[4]) for g in groups]
-    return sorted(merged, key=lambda t: -t.length)
+    L = np.array([[ln.rho, ln.theta, ln.length, ln.y0, ln.y1] for ln in lines]).reshape(-1, 5)
+    return [Line(*map(float, row)) for row in merge_arrays(L, rho_tol, theta_tol)]
+
+
+def x_at_rows(lines: np.ndarray, y: float) -> np.ndarray:
+    """``Line.x_at(y)`` of each (L, 5) row."""
+    c = np.cos(lines[:, 1])
+    return (lines[:, 0] - y * np.sin(lines[:, 1])) / np.where(np.abs(c) > 1e-9, c, 1e-9)
+
+
+def nms_arrays(lines: np.ndarray, min_separation: float, y_mid: float) -> np.ndarray:
+    """``nms_lines`` on (L, 5) rows; the kept rows, longest first."""
+    L = np.asarray(lines, dtype=float).reshape(-1, 5)
+    L = L[np.argsort(-L[:, 2], kind="stable")]
+    xs = x_at_rows(L, y_mid).tolist()
+    kept: list[int] = []
+    for i, x in enumerate(xs):
+        if all(abs(x - xs[k]) >= min_separation for k in kept):
+            kept.append(i)
+    return L[kept]
 
 
 def nms_lines(lines: list[Line], min_separation: float, y_mid: float) -> list[Line]:
@@ -107,9 +140,5 @@ def nms_lines(lines: list[Line], min_separation: float, y_mid: float) -> list[Li
     A line closer than ``min_separation`` [px] (along x at row ``y_mid``) to one already kept
     is dropped.
     """
-    kept: list[Line] = []
-    for ln in sorted(lines, key=lambda t: -t.length):
-        x = float(ln.x_at(y_mid))
-        if all(abs(x - float(k.x_at(y_mid))) >= min_separation for k in kept):
-            kept.append(ln)
-    return kept
+    L = np.array([[ln.rho, ln.theta, ln.length, ln.y0, ln.y1] for ln in lines]).reshape(-1, 5)
+    return [Line(*map(float, row)) for row in nms_arrays(L, min_separation, y_mid)]
