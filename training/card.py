@@ -13,8 +13,8 @@ from pathlib import Path
 
 __all__ = ["card_text", "main"]
 
-COMMAND = ("make train   # = .venv/bin/python -m training.train "
-           "(defaults: --epochs 24 --finetune 6 --ratio 0.9 --prunings 2 --seed 0)")
+COMMAND = ("make train   # = .venv/bin/python -m training.train (defaults: --train-sets 3 --epochs 26 "
+           "--lr 0.002 --anchors 5 --finetune 6 --ratio 0.9 --prunings 2 --seed 0 --threads 2)")
 
 
 def card_text(m: dict) -> str:
@@ -38,29 +38,44 @@ def card_text(m: dict) -> str:
         "real tunnels; the seed's 91.4 % / 86.8 % are on a real tunnel and are not comparable.",
         "",
         "## Data and seeds",
-        f"- Training: `{m['train_set']['folder']}`, {m['train_set']['images']} images, render seed "
-        f"{m['train_set']['seed']}, condition `{m['train_set']['condition']}` (training/render.py: "
-        "profile, span, wall height, overbreak, roughness, arch spacing/flange/depth, clutter, FOV, "
-        "distortion, exposure, noise, vignetting, dust, texture; camera 2-4.5 m off the wall, inclined "
-        "up to 35 deg along the tunnel, arches across or along the image), plus flips, shifts and "
-        "photometric jitter while training (training/augment.py, seed "
-        f"{m['seed']}).",
     ]
+    for t in m["train_sets"]:
+        if "seed" not in t:
+            lines.append(f"- Training: user folder `{t['folder']}`, {t['images']} images.")
+            continue
+        lines.append(f"- Training: `{t['folder']}`, {t['images']} images, render seed {t['seed']}, condition "
+                     f"`{t['condition']}`.")
+    lines += [
+        "- Training images (training/render.py) randomise profile, span, wall height, overbreak, roughness, "
+        "arch spacing/flange/depth, clutter, FOV, distortion, exposure, noise, vignetting, dust, texture; "
+        "camera 2-4.5 m off the wall, inclined up to 35 deg along the tunnel, arches across or along the "
+        "image; plus flips, shifts and photometric jitter while training (training/augment.py, seed "
+        f"{m['seed']}).",
+        "- Labels: one box per arch around its visible pixels, without the few scattered pixels where the "
+        "lens distortion folds back in the corners (training/render.py `arch_boxes`).",
+    ]
+    for t in m.get("val_sets", []):
+        lines.append(f"- Validation (chooses each stage's epoch, never trained on): `{t['folder']}`, "
+                     f"{t['images']} images, render seed {t['seed']}, condition `{t['condition']}`.")
     for t in tests:
         lines.append(f"- Test: `{t['folder']}`, {t['images']} images, render seed {t['seed']}, condition "
                      f"`{t['condition']}`.")
     lines += [
-        "- Render seeds of training and test sets are disjoint: every image follows from "
+        "- Render seeds of training, validation and test sets are disjoint: every image follows from "
         "(set seed, scene index), and the scene seed is set seed x 100003 + scene index.",
         "",
         "## Training command",
         "```",
         COMMAND,
         "```",
-        f"Full model {m['epochs']} epochs (AdamW, one-cycle lr 2e-3, batch 16); then "
+        f"Full model {m['epochs']} epochs from "
+        f"{'the weights of ' + m['init'] if m.get('init') else 'random weights'} "
+        f"(AdamW, one-cycle lr {m.get('lr', 2e-3):g}, "
+        f"batch 16, {len(m['config']['anchors'])} anchors by k-means on the training boxes); then "
         f"{m['prunings']} x [prune keeping {m['ratio']} of every layer's filters by importance "
         "(mean of normalised L1, L2 and non-zero activation share), fine-tune "
-        f"{m['finetune_epochs']} epochs]; export ONNX; int8 static QDQ quantisation of the "
+        f"{m['finetune_epochs']} epochs]; each stage keeps its epoch of best mean validation mAP@0.5; "
+        "export ONNX; int8 static QDQ quantisation of the "
         f"convolutions (onnxruntime.quantization, MinMax calibration on 64 training images). "
         f"Wall time {m['wall_time_s'] / 60:.0f} min on {m['threads']} CPU threads.",
         "",
@@ -81,7 +96,9 @@ def card_text(m: dict) -> str:
     lines += [
         "",
         "Median time: `ArchDetector.detect` (letterbox, onnxruntime, decode, NMS) on one 640x480 "
-        f"image, {m['threads']} threads, on the training machine's 2 shared CPU cores; "
+        f"image, {m['threads']} threads, on the training machine's 2 shared CPU cores (1-minute load "
+        f"average when each was timed: "
+        f"{', '.join(str(rows[k].get('load_average_1min', '?')) for k in ('full', 'pruned', 'quantised'))}); "
         "`make bench` (bench/detect.py) measures it again side by side. Precision / recall of the "
         "shipped model at its default score threshold 0.3:",
         "",
@@ -90,6 +107,10 @@ def card_text(m: dict) -> str:
         r = q[t["folder"]]
         lines.append(f"- {t['condition']}: precision {r['precision']:.3f}, recall {r['recall']:.3f} "
                      f"({r['boxes']} boxes in {r['images']} images)")
+    vals = [t for t in m.get("val_sets", []) if t["folder"] in q]
+    if vals:
+        lines.append("- validation sets (the epoch choice saw these): " + ", ".join(
+            f"{t['condition']} mAP@0.5 {q[t['folder']]['map50'] * 100:.1f} %" for t in vals))
     lines += [
         "",
         "## File",

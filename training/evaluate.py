@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["evaluate_folder", "median_latency_ms"]
+__all__ = ["evaluate_arrays", "evaluate_folder", "median_latency_ms"]
 
 
 def evaluate_folder(model: str | Path, folder: str | Path, iou_threshold: float = 0.5,
@@ -38,6 +38,37 @@ def evaluate_folder(model: str | Path, folder: str | Path, iou_threshold: float 
     rt = evaluate_detections(dets_thr, truth, iou_threshold)
     return {"map50": r.ap, "precision": rt.precision, "recall": rt.recall, "images": len(items),
             "boxes": r.positives}
+
+
+def evaluate_arrays(model, imgs: np.ndarray, targets: list[np.ndarray], iou_threshold: float = 0.5,
+                    nms_iou: float = 0.45, batch: int = 32) -> float:
+    """mAP@0.5 of a torch ``training.model.Detector`` on letterboxed arrays (``train.load_arrays``).
+
+    The same decode, score floor 0.01 and NMS as ``ArchDetector``, in input pixels, boxes clipped
+    to the input (one class: the first; the images fill the input, as 640x480 renders do). Used to
+    choose epochs on a validation set without exporting ONNX.
+    """
+    import torch
+
+    from perception.detection.nms import nms
+    from perception.metrics import evaluate_detections
+    from training.model import Decode
+
+    decode = Decode(model.cfg)
+    model.eval()
+    dets, truth = {}, {}
+    with torch.no_grad():
+        for s in range(0, len(imgs), batch):
+            x = torch.from_numpy(np.ascontiguousarray(imgs[s:s + batch])).float()[:, None] / 255.0
+            out = decode(model(x)).numpy()
+            w, h = model.cfg.input_size
+            out[..., :4] = np.clip(out[..., :4], 0, [w, h, w, h])  # as unletterbox clips to the image
+            for k, o in enumerate(out):
+                m = np.flatnonzero(o[:, 5] >= 0.01)
+                keep = m[nms(o[m, :4], o[m, 5], nms_iou)]
+                dets[s + k] = [(b, v) for b, v in zip(o[keep, :4], o[keep, 5], strict=True)]
+                truth[s + k] = targets[s + k][:, 1:5]
+    return float(evaluate_detections(dets, truth, iou_threshold).ap)
 
 
 def median_latency_ms(model: str | Path, image: np.ndarray, runs: int = 50, threads: int = 2) -> float:

@@ -4,7 +4,9 @@ Steps (seed 000, III.B.2): render the simulator sets when missing (training/rend
 seeds below), train the full Darknet-style model, prune it with ratio 0.9 and fine-tune,
 twice, export the full and the pruned model to ONNX, quantise the pruned one to 8 bit,
 then measure mAP@0.5 on the test sets, size and median latency of all three and write
-them to ``<out>/<name>.metrics.json`` for the model card. ``--from FOLDER`` trains or
+them to ``<out>/<name>.metrics.json`` for the model card. Each stage keeps the weights of
+its epoch with the best mean mAP@0.5 on the validation sets (their own render seeds, never
+used for training or test); the test sets only measure. ``--from FOLDER`` trains or
 fine-tunes on a user's VOC XML or YOLO TXT folder instead of (or after, with
 ``--init MODEL.pt``) the simulator data.
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import time
 from pathlib import Path
 
@@ -21,9 +24,14 @@ import numpy as np
 
 from training import require_torch
 
-__all__ = ["TEST_SETS", "TRAIN_SET", "kmeans_anchors", "load_arrays", "main", "train_epochs", "train_step"]
+__all__ = ["TEST_SETS", "TRAIN_SETS", "VAL_SETS", "kmeans_anchors", "load_arrays", "main", "train_epochs",
+           "train_step"]
 
-TRAIN_SET = ("sim_train", 720, 1, "train")  # folder, images, seed, condition
+TRAIN_SETS = (("sim_train", 720, 1, "train"),  # folder, images, seed, condition
+              ("sim_train_s2", 720, 2, "train"),
+              ("sim_train_s3", 720, 3, "train"))
+VAL_SETS = (("sim_val_frontal", 120, 3001, "frontal"),
+            ("sim_val_inclined_dusty", 120, 4001, "inclined_dusty"))
 TEST_SETS = (("sim_test_frontal", 120, 1001, "frontal"),
              ("sim_test_inclined_dusty", 120, 2001, "inclined_dusty"))
 
@@ -89,8 +97,14 @@ def train_step(model, optimizer, loss_fn, x, targets) -> float:
 
 
 def train_epochs(model, imgs, targets, epochs: int, lr: float = 2e-3, batch: int = 16, seed: int = 0,
-                 label: str = "train", log=print) -> list[float]:
-    """Adam with cosine decay over ``epochs``; returns the mean loss per epoch."""
+                 label: str = "train", log=print, validate=None, val_every: int = 1,
+                 checkpoint=None) -> list[float]:
+    """AdamW with a one-cycle schedule over ``epochs``; returns the mean loss per epoch.
+
+    validate: optional ``model -> score`` (higher is better), called every ``val_every``
+    epochs and after the last; the model ends with the weights of the best-scoring epoch,
+    which are also saved to ``checkpoint`` (a path) at each improvement when given.
+    """
     torch = require_torch()
     from training.loss import YoloLoss
 
@@ -101,6 +115,7 @@ def train_epochs(model, imgs, targets, epochs: int, lr: float = 2e-3, batch: int
     steps = max(1, epochs * -(-len(imgs) // batch))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.1)
     history = []
+    best = (-1.0, None, 0)
     for ep in range(epochs):
         t0 = time.time()
         order = rng.permutation(len(imgs))
@@ -110,7 +125,19 @@ def train_epochs(model, imgs, targets, epochs: int, lr: float = 2e-3, batch: int
             losses.append(train_step(model, opt, loss_fn, x, ts))
             sched.step()
         history.append(float(np.mean(losses)))
-        log(f"{label} epoch {ep + 1}/{epochs} loss {history[-1]:.4f} ({time.time() - t0:.0f} s)")
+        msg = f"{label} epoch {ep + 1}/{epochs} loss {history[-1]:.4f} ({time.time() - t0:.0f} s)"
+        if validate is not None and ((ep + 1) % val_every == 0 or ep + 1 == epochs):
+            score = float(validate(model))
+            msg += f", validation {score:.4f}"
+            if score > best[0]:
+                best = (score, {k: v.detach().clone() for k, v in model.state_dict().items()}, ep + 1)
+                if checkpoint is not None:
+                    torch.save({"config": model.cfg.to_json(), "weights": best[1], "epoch": ep + 1,
+                                "validation": score}, checkpoint)
+        log(msg)
+    if best[1] is not None:
+        model.load_state_dict(best[1])
+        log(f"{label}: kept epoch {best[2]} (validation {best[0]:.4f})")
     return history
 
 
@@ -118,7 +145,7 @@ def _ensure_sets(data: Path, workers: int, log) -> None:
     from sprayplan.progress import progress
     from training.render import render_set
 
-    for name, n, seed, cond in (TRAIN_SET, *TEST_SETS):
+    for name, n, seed, cond in (*TRAIN_SETS, *VAL_SETS, *TEST_SETS):
         folder = data / name
         have = len(list((folder / "images").glob("*.png"))) if (folder / "images").is_dir() else 0
         if have < n:
@@ -137,7 +164,7 @@ def main(argv=None) -> int:
 
     from training.config import DetectorConfig
     from training.datasets import load_folder
-    from training.evaluate import evaluate_folder, median_latency_ms
+    from training.evaluate import evaluate_arrays, evaluate_folder, median_latency_ms
     from training.export import export_onnx, quantize
     from training.model import Detector
     from training.prune import prune
@@ -149,7 +176,12 @@ def main(argv=None) -> int:
     ap.add_argument("--from", dest="source", type=Path, default=None,
                     help="train on this VOC XML / YOLO TXT folder instead of the simulator set")
     ap.add_argument("--init", type=Path, default=None, help="start from these weights (.pt) to fine-tune")
-    ap.add_argument("--epochs", type=int, default=24)
+    ap.add_argument("--epochs", type=int, default=26)
+    ap.add_argument("--anchors", type=int, default=5, help="B: anchors fitted to the training boxes (k-means)")
+    ap.add_argument("--lr", type=float, default=2e-3, help="peak learning rate of the full model's stage")
+    ap.add_argument("--train-sets", type=int, default=len(TRAIN_SETS),
+                    help=f"how many of the {len(TRAIN_SETS)} rendered training sets to use")
+    ap.add_argument("--val-every", type=int, default=2, help="epochs between validations of the full model")
     ap.add_argument("--finetune", type=int, default=6, help="epochs after each pruning")
     ap.add_argument("--ratio", type=float, default=0.9, help="share of filters kept per pruning")
     ap.add_argument("--prunings", type=int, default=2)
@@ -168,9 +200,16 @@ def main(argv=None) -> int:
 
     t_start = time.time()
     _ensure_sets(args.data, args.workers, log)
-    items = load_folder(args.source) if args.source else load_folder(args.data / TRAIN_SET[0])
+    train_sets = TRAIN_SETS[:args.train_sets]
+    items = load_folder(args.source) if args.source else [
+        it for name, *_ in train_sets for it in load_folder(args.data / name)]
     cfg = DetectorConfig()
     imgs, targets = load_arrays(items, cfg.input_size)
+    val = [load_arrays(load_folder(args.data / name), cfg.input_size) for name, *_ in VAL_SETS]
+
+    def validate(m):
+        return np.mean([evaluate_arrays(m, vi, vt) for vi, vt in val])
+
     if args.init:
         state = torch.load(args.init, map_location="cpu")
         cfg = DetectorConfig.from_json(state["config"])
@@ -179,10 +218,11 @@ def main(argv=None) -> int:
     else:
         import dataclasses
 
-        cfg = dataclasses.replace(cfg, anchors=kmeans_anchors(targets, len(cfg.anchors), args.seed))
+        cfg = dataclasses.replace(cfg, anchors=kmeans_anchors(targets, args.anchors, args.seed))
         model = Detector(cfg)
     log(f"{len(imgs)} training images, anchors {cfg.anchors}")
-    train_epochs(model, imgs, targets, args.epochs, seed=args.seed, label="full", log=log)
+    train_epochs(model, imgs, targets, args.epochs, lr=args.lr, seed=args.seed, label="full", log=log,
+                 validate=validate, val_every=args.val_every, checkpoint=run / "full_best.pt")
     torch.save({"config": model.cfg.to_json(), "weights": model.state_dict()}, run / "full.pt")
     calib = [torch.from_numpy(imgs[i:i + 16]).float()[:, None] / 255.0 for i in range(0, 128, 16)]
     pruned = model
@@ -191,7 +231,7 @@ def main(argv=None) -> int:
         log(f"pruning {k + 1}: widths stages {pruned.cfg.stages} mids {pruned.cfg.mids} "
             f"head {pruned.cfg.head}, {sum(p.numel() for p in pruned.parameters())} parameters")
         train_epochs(pruned, imgs, targets, args.finetune, lr=1e-3, seed=args.seed + k + 1,
-                     label=f"finetune{k + 1}", log=log)
+                     label=f"finetune{k + 1}", log=log, validate=validate, checkpoint=run / f"pruned{k + 1}_best.pt")
     torch.save({"config": pruned.cfg.to_json(), "weights": pruned.state_dict()}, run / "pruned.pt")
     full_onnx = export_onnx(model.eval(), run / f"{args.name}_full.onnx")
     pruned_onnx = export_onnx(pruned.eval(), run / f"{args.name}_pruned.onnx")
@@ -204,17 +244,20 @@ def main(argv=None) -> int:
     rows = {}
     for label, path in (("full", full_onnx), ("pruned", pruned_onnx), ("quantised", shipped)):
         row = {"file": path.name, "size_bytes": path.stat().st_size, "sha256": _sha256(path),
-               "median_ms_640x480": median_latency_ms(path, bench_img, threads=args.threads)}
-        for name, *_ in TEST_SETS:
+               "median_ms_640x480": median_latency_ms(path, bench_img, threads=args.threads),
+               "load_average_1min": round(os.getloadavg()[0], 2)}
+        for name, *_ in (*VAL_SETS, *TEST_SETS):
             row[name] = evaluate_folder(path, args.data / name)
         rows[label] = row
         log(f"{label}: {json.dumps(row)}")
     metrics = {"model": shipped.name, "config": json.loads(pruned.cfg.to_json()),
                "full_config": json.loads(model.cfg.to_json()),
-               "train_set": {"folder": TRAIN_SET[0], "images": len(imgs), "seed": TRAIN_SET[2],
-                             "condition": TRAIN_SET[3], "source": str(args.source or "simulator")},
+               "train_sets": [{"folder": n, "images": i, "seed": s, "condition": c} for n, i, s, c in train_sets]
+               if not args.source else [{"folder": str(args.source), "images": len(imgs), "source": "user"}],
+               "val_sets": [{"folder": n, "images": i, "seed": s, "condition": c} for n, i, s, c in VAL_SETS],
                "test_sets": [{"folder": n, "images": i, "seed": s, "condition": c} for n, i, s, c in TEST_SETS],
-               "epochs": args.epochs, "finetune_epochs": args.finetune, "ratio": args.ratio,
+               "init": args.init.name if args.init else None, "lr": args.lr, "epochs": args.epochs,
+               "finetune_epochs": args.finetune, "ratio": args.ratio,
                "prunings": args.prunings, "seed": args.seed, "threads": args.threads,
                "wall_time_s": round(time.time() - t_start, 1), "models": rows}
     (args.out / f"{args.name}.metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
