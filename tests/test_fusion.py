@@ -247,6 +247,30 @@ def test_euclidean_clusters_match_the_seed_queue_algorithm():
     assert np.all((labels == -1) == np.isin(np.arange(len(P)), [i for c in ref if len(c) < 3 for i in c]))
 
 
+def test_union_find_components_match_scipy():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from perception.fusion.clustering import components
+
+    rng = np.random.default_rng(5)
+    for n, e in [(1, 0), (50, 0), (300, 150), (300, 900), (1000, 400)]:
+        pairs = rng.integers(0, n, (e, 2))
+        ref = connected_components(coo_matrix((np.ones(e), (pairs[:, 0], pairs[:, 1])), shape=(n, n)),
+                                   directed=False)[1]
+        assert np.array_equal(components(n, pairs), ref)  # same partition, same numbering
+    path = rng.permutation(2000)  # one long chain in random order: many hooks per round
+    assert np.all(components(2000, np.c_[path[:-1], path[1:]]) == 0)
+
+
+def test_nearest_gap_is_the_minimum_over_all():
+    from perception.fusion.scan3d import _nearest_gap
+
+    rng = np.random.default_rng(6)
+    x, t = rng.uniform(-5, 5, 400), rng.uniform(-4, 4, 7)
+    assert np.array_equal(_nearest_gap(x, t), np.min(np.abs(x[:, None] - t[None, :]), axis=1))
+
+
 def test_voxel_merge_and_overlap_precision():
     P = np.array([[0.01, 0.01, 0.0], [0.03, 0.02, 0.0], [0.2, 0.0, 0.0]])
     N = np.array([[0, 0, 1.0], [0, 1.0, 0], [1.0, 0, 0]])

@@ -104,7 +104,8 @@ class ScanArches:
     next_arches: how many arches were added beyond the image's; bays: (left, right, scan
     indices, candidates, voxel centroids, normals) between adjacent arches; grid: the scan's
     voxel centroids (for ``plane``); samples, from_arch: of each arch's plane (the hits and True
-    where the scan placed it by its hits; the first plane's where the scan kept it).
+    where the scan placed it by its hits; the first plane's where the scan kept it); grid_offsets:
+    ``grid @ normal`` (computed by ``plane`` where not given).
     """
 
     normal: np.ndarray
@@ -116,6 +117,7 @@ class ScanArches:
     grid: np.ndarray
     samples: np.ndarray
     from_arch: np.ndarray
+    grid_offsets: np.ndarray | None = None
 
     def plane(self, k: int) -> ArchPlane | None:
         """Arch k's plane, its centre the mean of the scan's voxels near it (None if unknown)."""
@@ -123,7 +125,8 @@ class ScanArches:
         if not np.isfinite(t):
             return None
         n = self.normal
-        P = self.grid[np.abs(self.grid @ n - t) < 0.1]
+        tg = self.grid @ n if self.grid_offsets is None else self.grid_offsets
+        P = self.grid[np.abs(tg - t) < 0.1]
         mean = P.mean(axis=0) if len(P) else n * t
         return ArchPlane(n.copy(), -float(t), mean + n * (t - mean @ n), int(self.samples[k]), bool(self.from_arch[k]))
 
@@ -187,6 +190,18 @@ def scatter_matrices(d: np.ndarray) -> np.ndarray:
     return np.stack([xx, xy, xz, xy, yy, yz, xz, yz, zz], axis=1).reshape(-1, 3, 3)
 
 
+PARALLEL_QUERIES = 2000
+
+
+def _workers(n: int) -> int:
+    """Threads of a Kd-tree query of n points: both cores from ``PARALLEL_QUERIES`` on.
+
+    The same neighbours either way; the scan's rock normals and rock query take 11 of its 23 ms
+    on one core, and a thread start costs more than the smaller queries take.
+    """
+    return 2 if n >= PARALLEL_QUERIES else 1
+
+
 def pca_normals(P: np.ndarray, k: int, tree=None, towards: np.ndarray | None = None,
                 return_index: bool = False):
     """PCA normals (N, 3) of the ``k`` nearest points, flipped toward ``towards`` (origin by default).
@@ -199,7 +214,7 @@ def pca_normals(P: np.ndarray, k: int, tree=None, towards: np.ndarray | None = N
     P = np.asarray(P, dtype=float)
     k = min(k, len(P))
     tree = tree if tree is not None else cKDTree(P)
-    _, idx = tree.query(P, k=k)
+    _, idx = tree.query(P, k=k, workers=_workers(len(P)))
     idx = idx.reshape(len(P), k)
     nb = P[idx]
     n = least_eigvec(scatter_matrices(nb - nb.mean(axis=1, keepdims=True)))
@@ -217,6 +232,13 @@ def _hits(tv, cand, tc, cfg):
     if len(sel):
         sel = sel[np.abs(tv[sel] - np.median(tv[sel])) < cfg.max_half_width]
     return sel
+
+
+def _nearest_gap(x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """min_k |x - t_k| for each x (t unsorted, not empty), by one sorted search instead of all pairs."""
+    ts = np.sort(t)
+    i = np.searchsorted(ts, x)
+    return np.minimum(np.abs(x - ts[np.maximum(i - 1, 0)]), np.abs(x - ts[np.minimum(i, len(ts) - 1)]))
 
 
 def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[tuple[int, int]],
@@ -258,9 +280,8 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     tv = V @ n
     span = (tv > t_img[order[0]] - spacing - cfg.slab) & (tv < t_img[order[-1]] + spacing + cfg.slab)
     in_span = np.flatnonzero(span)
-    t_ex = np.r_[t_img[order], ends]
     ref_m = np.zeros(len(V), bool)
-    ref_m[in_span] = np.min(np.abs(tv[in_span, None] - t_ex[None, :]), axis=1) > cfg.exclude
+    ref_m[in_span] = _nearest_gap(tv[in_span], np.r_[t_img[order], ends]) > cfg.exclude
     if ref_m.sum() < 30:
         return "too few rock points between the arches"
     g_inv, C, _ = voxel_grid(V[ref_m], cfg.rock_voxel, weights=cnt[ref_m])
@@ -272,17 +293,21 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     rock[ref_m] = g_inv
     need = np.flatnonzero(span & ~ref_m)
     if len(need):
-        dist, nn = tree.query(V[need])  # (a distance_upper_bound makes cKDTree slower here)
+        # (a distance_upper_bound makes cKDTree slower here)
+        dist, nn = tree.query(V[need], workers=_workers(len(need)))
         ok = dist < cfg.reach
         rock[need[ok]] = nn[ok]
     has = rock >= 0
     h = np.full(len(V), np.nan)
-    h[has] = np.einsum("ij,ij->i", V[has] - C[rock[has]], NC[rock[has]])
+    r_has = rock[has]
+    D = V[has] - C[r_has]
+    h[has] = np.einsum("ij,ij->i", D, NC[r_has])
     near_rock = np.zeros(len(V), bool)  # known arches: hits within reach of the rock like before
-    near_rock[has] = np.linalg.norm(V[has] - C[rock[has]], axis=1) < cfg.max_height + cfg.rock_voxel
+    near_rock[has] = np.linalg.norm(D, axis=1) < cfg.max_height + cfg.rock_voxel
     standing = (h > cfg.min_height) & (h < cfg.max_height)  # NaN (no rock): False
     cand_known = np.flatnonzero(standing & near_rock)
 
+    rock_scatter = NC.T @ NC / len(NC)
     t_arch = t_img.copy()
     half = np.full(len(planes), np.nan)
     hits = np.zeros(len(planes), dtype=int)
@@ -300,7 +325,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
             scat.append(s / np.trace(s))
         if not found:
             return "no arch hits in the scan near the image's planes"
-        A = sum(scat) / len(scat) + NC.T @ NC / len(NC)
+        A = sum(scat) / len(scat) + rock_scatter
         n_new = np.linalg.eigh(A)[1][:, 0]
         n = n_new if n_new @ n >= 0 else -n_new
         tv = V @ n
@@ -361,7 +386,9 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         if t_arch[b] - t_arch[a] <= hw[a] + hw[b] + 2 * cfg.margin:
             continue
         between = np.flatnonzero((tv > t_arch[a]) & (tv < t_arch[b]))
-        near = np.min(np.abs(tv[between, None] - t_fin[None, :]) - clear[None, :], axis=1) < 0
+        # only arches whose clearance reaches into (a, b) can make its voxels near one
+        reach_in = (t_fin + clear > t_arch[a]) & (t_fin - clear < t_arch[b])
+        near = np.min(np.abs(tv[between, None] - t_fin[None, reach_in]) - clear[None, reach_in], axis=1) < 0
         between = between[~near | low[between]]
         ncand = int(cnt[between].sum())
         sel = between[good[between]]
@@ -382,4 +409,4 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                         else planes[k].samples) for k in range(len(t_arch))])
     from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
                                           and planes[k].from_arch) for k in range(len(t_arch))])
-    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch)
+    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv)
