@@ -38,6 +38,11 @@ class SprayParams:
             by what the turnaround lays, so that the layer stays even.
         embed_arches: first layer starts with passes along each arch edge.
         embed_speed: nozzle speed of those passes [m/s].
+        seam_embed_factor: at an arch that ends the job, its embed pass lays this much more
+            than the others (it runs at embed_speed / (1 + factor)), and the first layer's
+            lines beside it give up 40 % of that extra. A Gaussian comb that ends at the arch
+            lays only half the layer there; material along the arch edge fills that seam for
+            less than running every line past the arch (docs/planner.md has the figures).
         sample_step: nozzle path spacing for IK [m].
         smoothing: Gaussian smoothing length of pass paths [m] (normals: twice that).
         dt: trajectory sample period [s], at most 0.02.
@@ -56,10 +61,11 @@ class SprayParams:
     spacing_factor: float = 2.5
     overrun: float = 0.075
     foot_overrun_factor: float = 2 / 3
-    seam_overlap_factor: float = 2 / 3
+    seam_overlap_factor: float = 0.0
     spray_turnarounds: bool = True
     embed_arches: bool = True
     embed_speed: float = 0.3
+    seam_embed_factor: float = 1.4
     sample_step: float = 0.02
     smoothing: float = 0.1
     dt: float = 0.02
@@ -84,7 +90,7 @@ class SprayParams:
             raise BadInput("spray.max_angle_deg", f"must be in [0, 60), got {self.max_angle_deg}")
         if self.dt > 0.02:
             raise BadInput("spray.dt", f"must be at most 0.02 s, got {self.dt}")
-        for k in ("overrun", "foot_overrun_factor", "seam_overlap_factor", "keep_off"):
+        for k in ("overrun", "foot_overrun_factor", "seam_overlap_factor", "seam_embed_factor", "keep_off"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise BadInput(f"spray.{k}", f"must be a number >= 0, got {v!r}")

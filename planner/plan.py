@@ -105,8 +105,13 @@ def _arch_coordinates(area: SprayArea, surf: ProfileSurface) -> tuple[float, flo
 
 
 def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
-                      arch_x: tuple[float, float] | None = None, frame: str = "base_link") -> SprayArea:
+                      arch_x: tuple[float, float] | None = None, frame: str = "base_link",
+                      margin: float = 0.0) -> SprayArea:
     """A spray area from any surface (``plan --surface``): bounded by planes across its axis.
+
+    The planes are arch centre planes: at ``arch_x``, or without it ``margin`` outside the
+    points (the planner's ``overrun``, so that the lines reach the surface's edges as they
+    reach an arch's flange face).
 
     Without ``arch_x`` the axis is the direction the normals vary least along (the tunnel
     axis of a tunnel section, the horizontal of a flat panel) and the planes bound the
@@ -131,7 +136,7 @@ def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
         if axis @ np.array([1.0, 0.3, 0.1]) < 0:
             axis = -axis
     x = P @ axis
-    lo, hi = (float(x.min()), float(x.max())) if arch_x is None else arch_x
+    lo, hi = (float(x.min()) - margin, float(x.max()) + margin) if arch_x is None else arch_x
     planes = np.array([[*axis, -lo], [*axis, -hi]])
     if arch_x is None:
         return SprayArea(area_id, P, N, (lo, hi), planes, 1.0, frame)
@@ -359,7 +364,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     plans = []
     line_ends: dict = {}
     fitted = [(a, fit_surface(a.points, a.normals, a.arch_planes)) for a in areas]
-    spans = [_arch_coordinates(a, surf) for a, surf in fitted]
+    # Arch planes are the arches' centre planes (perception measures them, the simulator's bays
+    # run between them); the bay's rock begins half a flange (``overrun``) inside each.
+    spans = []
+    for a, surf in fitted:
+        c0, c1 = _arch_coordinates(a, surf)
+        if c1 - c0 <= 2 * params.overrun + 2 * params.sample_step:
+            raise BadInput(f"spray area {a.id}", f"its arch planes are {c1 - c0:.3f} m apart: no bay between "
+                           f"two arch flanges of {2 * params.overrun:.3f} m")
+        spans.append((c0 + params.overrun, c1 - params.overrun))
     for (area, surf), ax in zip(fitted, spans, strict=True):
         # Where a neighbouring bay of this job shares an arch (its plane within a flange and a
         # half), both bays' lines end at the middle between the two planes.
@@ -367,14 +380,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         # neighbouring lining, so that the lining is full up to the arch.
         lo, hi = ax[0] - params.overrun - params.seam_overlap, ax[1] + params.overrun + params.seam_overlap
         share = 2 * params.overrun + 0.1
+        seams = [True, True]
         for o in spans:
             if o is ax:
                 continue
             if abs(o[1] - ax[0]) < share:
-                lo = 0.5 * (o[1] + ax[0])
+                lo, seams[0] = 0.5 * (o[1] + ax[0]), False
             if abs(o[0] - ax[1]) < share:
-                hi = 0.5 * (o[0] + ax[1])
-        passes = (raster(area.id, surf, ax, params, (lo, hi)) if raster is raster_passes
+                hi, seams[1] = 0.5 * (o[0] + ax[1]), False
+        passes = (raster(area.id, surf, ax, params, (lo, hi), tuple(seams)) if raster is raster_passes
                   else raster(area.id, surf, ax, params))
 
         # The bay's lining runs over half of each bounding arch (its lines cover that far),
@@ -446,7 +460,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             for s0, s1, Q in runs:
                 mask[s0:s1] = True
                 whole_head, whole_tail = s0 == 0, s1 == len(O_noz)
-                speed = speeds[sp.layer] if sp.kind == "line" else params.embed_speed
+                speed = speeds[sp.layer] if sp.kind == "line" else sp.speed
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
                 if seg.speed < 0.5 * speed:
                     # at under half its speed the pass would lay twice its layer: skip it and say so

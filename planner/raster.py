@@ -58,6 +58,9 @@ class SprayPass:
                          self.normals[::-1].copy(), self.speed, self.s, self.tilt_dir)
 
 
+_SEAM_STRIP_SHARE = 0.4  # share of a seam embed pass's extra taken from the first layer (measured)
+
+
 def _smooth(P: np.ndarray, N: np.ndarray, step: float, length: float) -> tuple[np.ndarray, np.ndarray]:
     """Gaussian smoothing along the pass: a nozzle path and normals free of surface noise."""
     sig = max(length / step, 1.0)
@@ -92,13 +95,15 @@ def _line_combs(surf: ProfileSurface, params: SprayParams) -> tuple[list[list[np
 
 
 def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float],
-                  params: SprayParams, x_ends: tuple[float, float] | None = None) -> list[SprayPass]:
+                  params: SprayParams, x_ends: tuple[float, float] | None = None,
+                  seams: tuple[bool, bool] = (True, True)) -> list[SprayPass]:
     """The ordered spray passes of one bay (before IK; poses follow from the normals).
 
     Lines run from ``x_ends[0]`` to ``x_ends[1]`` (default: each arch plane plus ``overrun``
     and ``seam_overlap``); across the profile they reach ``foot_overrun`` past each foot;
     the planner sets them to the middle of an arch that two bays of the job share, so that
     neighbouring bays' lines meet there whichever arch face perception reports.
+    ``seams`` says which arch ends the job: its embed pass lays ``seam_embed_factor`` more.
     """
     step = params.sample_step
     radius = max(params.sigma_ref, 2 * step)
@@ -123,7 +128,8 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
             # Along each arch edge, the profile from each foot up to the apex.
             ns = max(int(np.ceil(surf.profile_length / step)), 1) + 1
             s_line = np.linspace(surf.s_range[0], surf.s_range[1], ns)
-            for xe, lean in ((arch_x[0], -surf.axis), (arch_x[1], surf.axis)):
+            for xe, lean, seam in ((arch_x[0], -surf.axis, seams[0]), (arch_x[1], surf.axis, seams[1])):
+                v_embed = params.embed_speed / (1 + params.seam_embed_factor) if seam else params.embed_speed
                 for side in (s_line[s_line <= surf.s_apex], s_line[s_line > surf.s_apex][::-1]):
                     if len(side) < 2:
                         continue
@@ -131,9 +137,12 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                     # a long pass along the profile: smooth over a footprint, not 10 cm, so that
                     # sensor noise does not turn into jerk that would slow the whole pass
                     P, N = _smooth(P, N, step, max(params.smoothing, params.sigma_ref))
-                    out.append(SprayPass(area_id, "embed", 0, P, N, params.embed_speed,
+                    out.append(SprayPass(area_id, "embed", 0, P, N, v_embed,
                                          float("nan"), tuple(float(v) for v in lean)))
-        lx0, lx1 = (x0 + e, x1 - e) if layer == 0 else (x0, x1)
+        # at an arch that ends the job the first layer also leaves a share of the embed
+        # pass's extra to it (measured: 40 %; the rest fills the seam the comb leaves thin)
+        k0, k1 = (1 + _SEAM_STRIP_SHARE * params.seam_embed_factor * seam for seam in seams)
+        lx0, lx1 = (x0 + k0 * e, x1 - k1 * e) if layer == 0 else (x0, x1)
         nx = max(int(np.ceil((lx1 - lx0) / step)), 1) + 1
         xs = np.linspace(lx0, lx1, nx)
         for side in combs[layer]:

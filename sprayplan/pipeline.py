@@ -202,7 +202,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         traj2 = None
         if t_areas and deficit > 0.002:
             # a patch lies inside lining that is already there: no overlap past its edges
-            p2 = params.replace(target_thickness=max(deficit, 0.005), embed_arches=False,
+            # (a patch is bounded by its own extent, not by arches: no flange to run over)
+            p2 = params.replace(target_thickness=max(deficit, 0.005), embed_arches=False, overrun=0.0,
                                 layer_max=max(deficit, 0.005), foot_overrun_factor=0.0, seam_overlap_factor=0.0)
             try:
                 plan2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts)

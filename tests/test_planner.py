@@ -7,6 +7,7 @@ import pytest
 
 from kinematics import BadInput, SprayplanError
 from planner import SprayParams, fit_surface, plan_areas, raster_passes, verify
+from planner.raster import _SEAM_STRIP_SHARE
 from planner.timing import PassSegment, pass_segment
 from tests.planner_data import synth_bay
 
@@ -33,7 +34,8 @@ def test_surface_fit_recovers_profile_length(bay):
 def test_raster_order_bottom_up_zigzag_layers(bay):
     p = SprayParams()
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
-    passes = raster_passes(0, surf, bay.arch_x, p)
+    edges = (bay.arch_x[0] + p.overrun, bay.arch_x[1] - p.overrun)  # the flange faces
+    passes = raster_passes(0, surf, edges, p)
     embeds = [sp for sp in passes if sp.kind == "embed"]
     lines = [sp for sp in passes if sp.kind == "line"]
     assert passes[: len(embeds)] == embeds and len(embeds) == 4  # first layer embeds the arches first
@@ -46,18 +48,26 @@ def test_raster_order_bottom_up_zigzag_layers(bay):
         y = np.array([sp.surface[:, 1].mean() for sp in ls])
         side_a, side_b = z[y < 0], z[y > 0]
         assert np.all(np.diff(side_a) > 0) and np.all(np.diff(side_b) > 0)  # each wall bottom-up
-        assert np.count_nonzero(np.diff(np.sign(y))) == 1  # one side finished before the other starts
+        # one side finished before the other starts (a line at the apex may lie on either side)
+        assert np.count_nonzero(np.diff(np.sign(y[np.abs(y) > 0.1]))) == 1
         # zig-zag: consecutive lines run in opposite directions along x
         d = np.array([np.sign(sp.surface[-1, 0] - sp.surface[0, 0]) for sp in ls])
         assert np.all(d[1:] == -d[:-1])
-        # second layer: every line runs over the flange, past both arch planes by the overrun
-        # and, the bay being the whole job here, onto the neighbouring lining by the seam
-        # overlap; first layer: the lines leave the strip along each arch that its embed pass lays
+        # second layer: every line runs over the flange to the arch's centre plane and, the bay
+        # being the whole job here, onto the neighbouring lining by the seam overlap; first
+        # layer: the lines leave the strip along each arch that its embed pass lays, and at an
+        # arch that ends the job a share of that pass's extra too
         e = 0.0 if layer else (1 - p.rebound) * p.flow_rate_m3_s / (p.embed_speed * p.layer_thickness)
-        reach = p.overrun + p.seam_overlap
+        e *= 1 + _SEAM_STRIP_SHARE * p.seam_embed_factor
         for sp in ls:
-            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - reach + e, abs=1e-6)
-            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + reach - e, abs=1e-6)
+            assert min(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[0] - p.seam_overlap + e,
+                                                                              abs=1e-6)
+            assert max(sp.surface[0, 0], sp.surface[-1, 0]) == pytest.approx(bay.arch_x[1] + p.seam_overlap - e,
+                                                                              abs=1e-6)
+    # both arches end this job: their embed passes lay seam_embed_factor more (run slower)
+    assert all(sp.speed == pytest.approx(p.embed_speed / (1 + p.seam_embed_factor)) for sp in embeds)
+    inner = raster_passes(0, surf, edges, p, seams=(False, False))
+    assert all(sp.speed == pytest.approx(p.embed_speed) for sp in inner if sp.kind == "embed")
     s0 = sorted(sp.s for sp in lines if sp.layer == 0)
     s1 = sorted(sp.s for sp in lines if sp.layer == 1)
     # one comb over both layers, stretched to end foot_overrun past both feet
@@ -93,12 +103,15 @@ def test_pass_speed_builds_the_layer(boom, bay, planned):
     assert layer1[0].speed == pytest.approx(v_expected, rel=0.02)
     assert p.min_speed <= v_expected <= p.max_speed
     # Total spray-on time (turnarounds included: they spray over the arch) deposits the target
-    # over what the lines cover: the bay's lining, the seam overlap past both arches (the bay
-    # is the whole job) and the foot overrun past both feet (within 4 %).
+    # over what the lines cover: the bay's lining (arch centre to arch centre), the seam overlap
+    # past both arches and what the slower embed passes at both seams add net (the bay is the
+    # whole job), and the foot overrun past both feet (within 4 %).
     bay_rep = planned.bays[0]
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
-    span = bay.arch_x[1] - bay.arch_x[0] + 2 * p.overrun
-    covered = (span + 2 * p.seam_overlap) * (surf.profile_length + 2 * p.foot_overrun)
+    span = bay.arch_x[1] - bay.arch_x[0]
+    e = (1 - p.rebound) * p.flow_rate_m3_s / (p.embed_speed * p.layer_thickness)
+    seam_fill = (1 - _SEAM_STRIP_SHARE) * p.seam_embed_factor * e / p.layers
+    covered = (span + 2 * p.seam_overlap + 2 * seam_fill) * (surf.profile_length + 2 * p.foot_overrun)
     assert bay_rep.spray_time_s == pytest.approx(p.lower_bound_s(covered), rel=0.04)
     assert bay_rep.area_m2 == pytest.approx(span * surf.profile_length, rel=1e-3)
     # a one-bay job pays for its two seams: about 0.2 m of a 1 m bay lands on the neighbours
@@ -173,7 +186,8 @@ def test_params_reject_unknown_and_bad_values():
 def test_reversed_pass_keeps_length_and_speed(boom, bay):
     p = SprayParams()
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
-    sp = [s for s in raster_passes(0, surf, bay.arch_x, p) if s.kind == "line"][5]
+    sp = [s for s in raster_passes(0, surf, (bay.arch_x[0] + p.overrun, bay.arch_x[1] - p.overrun), p)
+          if s.kind == "line"][5]
     assert sp.reversed().length == pytest.approx(sp.length, rel=1e-12)
     from kinematics import NozzleIK
 

@@ -65,7 +65,7 @@ def test_robetarme_panel_with_the_robetarme_arm(robetarme):
     from sprayplan.commands.plan import load_surface
 
     P, N = load_surface(PANEL)
-    area = area_from_surface(P[::4], N[::4], 0, frame=robetarme.base)
+    area = area_from_surface(P[::4], N[::4], 0, frame=robetarme.base, margin=0.03)  # the overrun below
     assert abs(area.normals.mean(axis=0)[0]) > 0.9  # a panel facing the arm
     # a lab rig: small nozzle and flow (2 m3/h), so that the 2.9 m arm can follow the passes; a
     # free-standing panel has no floor junction and no neighbouring lining to overlap, and its

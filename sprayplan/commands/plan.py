@@ -95,7 +95,7 @@ def load_surface(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return P, N
 
 
-def _areas_from_args(args: argparse.Namespace, robot) -> list:
+def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> list:
     from perception.area import areas_from_json
     from planner.plan import area_from_surface
 
@@ -112,7 +112,7 @@ def _areas_from_args(args: argparse.Namespace, robot) -> list:
                 raise BadInput("--arches", "need at least two arch positions")
             return [area_from_surface(P, N, k, (a, b), robot.base)
                     for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True))]
-        return [area_from_surface(P, N, 0, frame=robot.base)]
+        return [area_from_surface(P, N, 0, frame=robot.base, margin=margin)]
     if args.areas is None:
         raise BadInput("plan", "give AREAS_FILE or --surface FILE")
     from sprayplan.io import read_json
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
     params = spray_params_from_args(args)
     robot = load_from_args(args)
-    areas = _areas_from_args(args, robot)
+    areas = _areas_from_args(args, robot, params.overrun)
     t0 = time.perf_counter()
     bar = ProgressBar("planning passes")
     try:
