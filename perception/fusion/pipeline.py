@@ -448,8 +448,14 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
                          min_cluster_share=cfg.min_cluster_share, min_points=cfg.min_bay_points)
         if isinstance(sa, str):
             notes.append(f"refinement in the scan not used: {sa}")
+            bad = set(getattr(sa, "unsupported", ()))
+            if bad:  # arches the scan showed false: not even the image's selection keeps their bays
+                notes.append(f"arch(es) {sorted(bad)} not supported by the scan: their bays dropped")
+                bay_lidar = [b for b in bay_lidar if b[0] not in bad and b[1] not in bad]
         else:
             planes = [sa.plane(k) for k in range(len(sa.offsets))]
+            if sa.rejected:
+                notes.append(f"arch(es) {list(sa.rejected)} not supported by the scan: dropped with their bays")
             if sa.next_arches:
                 notes.append(f"{sa.next_arches} arch(es) beyond the image's found in the scan")
             bay_lidar = [(i, j, raw, ncand, p, n) for i, j, raw, ncand, p, n in sa.bays]

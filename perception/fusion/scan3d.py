@@ -19,17 +19,25 @@ of its voxels):
    normals (all perpendicular to the tunnel axis). **Centre**: midway between the 2 % and 98 %
    quantiles of the hits along the normal (the rings cross the section obliquely and span its
    width); twice.
-4. **Trust**: the scan's plane is used only where it confirms the image's: every refined arch
-   within ``agree`` [m] of its first plane (about a flange width; a first plane farther off may
-   be on the wrong arch, and the scan would then be searched in the wrong place), the normal
-   within ``max_tilt_deg``, and with three or more arches their gaps regular. Otherwise the
-   capture keeps the image's selection.
-5. **Next arch** (frontal views only: the camera axis within ``frontal_deg`` of the arch plane;
+4. **Support** (``reject_unsupported``): a detected arch is steel only where the scan shows a
+   slab standing out of the rock at its plane. One with fewer than ``min_support`` hits there
+   while the rings see ``min_rock`` or more voxels of rock flush with the reference (so the
+   scan did look) is a false detection; on oblique views, where the detector makes them, so is
+   one whose hits lie farther than ``agree`` off its first plane (the scan contradicts it).
+   Such arches are dropped with their bays (a bay the false arch split in the image is bounded
+   by its two true neighbours again), also from the image's selection when the scan is not
+   trusted otherwise. Frontal views keep the rule below for ``agree``.
+5. **Trust**: the scan's plane is used only where it confirms the image's: every remaining
+   refined arch within ``agree`` [m] of its first plane (about a flange width; a first plane
+   farther off may be on the wrong arch, and the scan would then be searched in the wrong
+   place), the normal within ``max_tilt_deg``, and with three or more arches their gaps
+   regular. Otherwise the capture keeps the image's selection.
+6. **Next arch** (frontal views only: the camera axis within ``frontal_deg`` of the arch plane;
    an oblique view sees rock at grazing angles, whose bumps look like hits): one spacing beyond
    the outermost arches, ``min_confirm`` hits centred within ``next_tol`` of there confirm an
    arch the camera saw cut by its border; the rings see its near side face only, so it is
    placed one measured spacing beyond (its side face would put it half a flange short).
-6. **Bays**: every voxel between two adjacent planes, clear of each arch's measured half width
+7. **Bays**: every voxel between two adjacent planes, clear of each arch's measured half width
    by ``margin`` [m] (or, beside and under a flange, not standing ``rock_height`` out of the
    rock): the bay's rock over the whole profile the rings cover, foot to foot. The floor (rock
    normal facing ``up``) is dropped (slivers of flange and web are not between the planes); the
@@ -70,7 +78,10 @@ class ScanConfig:
     this of the arch plane; max_spread: on other views, an arch whose hits spread more than
     this either side of their centre keeps its first plane (rock at grazing angles among its
     hits); next_tol: the hits of a next arch have their median within this of one spacing
-    beyond (rock bumps at the edge of the reference do not).
+    beyond (rock bumps at the edge of the reference do not); reject_unsupported, min_support,
+    min_rock: the support check of step 4 (hits at a first plane, and voxels of flush rock
+    within ``slab`` of it; true arches show 50-650 hits in the simulated inclined scenes, the
+    detector's false ones 5-22).
     """
 
     exclude: float = 0.25
@@ -92,6 +103,9 @@ class ScanConfig:
     max_spacing_dev: float = 0.1
     frontal_deg: float = 20.0
     next_tol: float = 0.1
+    reject_unsupported: bool = True
+    min_rock: int = 100
+    min_support: int = 30
 
 
 @dataclass(frozen=True)
@@ -105,7 +119,8 @@ class ScanArches:
     indices, candidates, voxel centroids, normals) between adjacent arches; grid: the scan's
     voxel centroids (for ``plane``); samples, from_arch: of each arch's plane (the hits and True
     where the scan placed it by its hits; the first plane's where the scan kept it); grid_offsets:
-    ``grid @ normal`` (computed by ``plane`` where not given).
+    ``grid @ normal`` (computed by ``plane`` where not given); rejected: the image's arches the
+    scan showed false (no plane, no bays).
     """
 
     normal: np.ndarray
@@ -118,6 +133,7 @@ class ScanArches:
     samples: np.ndarray
     from_arch: np.ndarray
     grid_offsets: np.ndarray | None = None
+    rejected: tuple[int, ...] = ()
 
     def plane(self, k: int) -> ArchPlane | None:
         """Arch k's plane, its centre the mean of the scan's voxels near it (None if unknown)."""
@@ -234,6 +250,22 @@ def _hits(tv, cand, tc, cfg):
     return sel
 
 
+class ScanRefused(str):
+    """Why the scan's refinement is not to be trusted (a ``str``), and the image's arches it showed false.
+
+    unsupported: indices of image arches where the rings see rock flush with the reference but no
+    slab standing out of it (or, on oblique views, the arch's hits lie off its plane): their bays
+    are dropped from the image's selection too.
+    """
+
+    unsupported: tuple[int, ...]
+
+    def __new__(cls, reason: str, unsupported=()):
+        obj = super().__new__(cls, reason)
+        obj.unsupported = tuple(int(k) for k in unsupported)
+        return obj
+
+
 def _nearest_gap(x: np.ndarray, t: np.ndarray) -> np.ndarray:
     """min_k |x - t_k| for each x (t unsorted, not empty), by one sorted search instead of all pairs."""
     ts = np.sort(t)
@@ -306,6 +338,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     near_rock[has] = np.linalg.norm(D, axis=1) < cfg.max_height + cfg.rock_voxel
     standing = (h > cfg.min_height) & (h < cfg.max_height)  # NaN (no rock): False
     cand_known = np.flatnonzero(standing & near_rock)
+    flush = near_rock & (np.abs(h) < cfg.min_height)  # NaN: False
 
     rock_scatter = NC.T @ NC / len(NC)
     t_arch = t_img.copy()
@@ -342,14 +375,41 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     tilt = np.degrees(np.arccos(min(1.0, abs(float(n @ n_img)))))
     if tilt > cfg.max_tilt_deg:
         return f"the scan's arch normal is {tilt:.1f} deg from the image's"
-    for k in found:
-        moved = t_arch[k] - float(planes[k].centre @ n)
-        if abs(moved) > cfg.agree:
-            return f"arch {k} lies {moved:+.2f} m from its plane in the image"
+    moved = {k: t_arch[k] - float(planes[k].centre @ n) for k in found}
+    hits_at, rock_at = {}, {}  # at each first plane: hits, and rock flush with the reference
+    for k in order:
+        t0 = float(planes[k].centre @ n)
+        hits_at[k] = len(_hits(tv, cand_known, t0, cfg))
+        rock_at[k] = int(np.count_nonzero((np.abs(tv - t0) < cfg.slab) & flush))
+    rejected: list[int] = []
+    if cfg.reject_unsupported:
+        # a detected arch is steel only where the scan shows a slab standing out of the rock at
+        # its plane: one where the rings see rock flush with the reference but no slab is a false
+        # detection; on oblique views (where the detector makes them) also one whose hits lie
+        # farther than ``agree`` off (the scan contradicts the image). Either is dropped with its
+        # bays instead of being trusted
+        rejected = [k for k in order if (not frontal and k in found and abs(moved[k]) > cfg.agree)
+                    or (hits_at[k] < cfg.min_support and rock_at[k] >= cfg.min_rock)]
+        if len(order) - len(rejected) < 2:
+            return ScanRefused("fewer than two of the image's arches are supported by the scan", rejected)
+        order = [k for k in order if k not in rejected]
+        t_arch[rejected] = np.nan
+    for k in order:
+        if k in found and abs(moved[k]) > cfg.agree:
+            return ScanRefused(f"arch {k} lies {moved[k]:+.2f} m from its plane in the image", rejected)
     g = np.diff(t_arch[order])
     spacing = float(np.median(g))
     if len(order) >= 3 and np.any(np.abs(g - spacing) > cfg.max_spacing_dev * abs(spacing)):
-        return "the refined arches are not regularly spaced"
+        return ScanRefused("the refined arches are not regularly spaced", rejected)
+    if rejected:
+        # a false arch between two true ones split their bay in the image: the two bound it now
+        have = {frozenset(p) for p in pairs}
+        paired = {k for p in pairs for k in p}
+        t_rej = t_img[rejected]
+        for a, b in zip(order[:-1], order[1:], strict=True):
+            split = np.any((t_rej > min(t_img[a], t_img[b])) & (t_rej < max(t_img[a], t_img[b])))
+            if split and a in paired and b in paired and frozenset((a, b)) not in have:
+                pairs = [*pairs, (a, b)]
 
     n_next = 0
     if frontal and len(found) >= 2 and spacing > 2 * cfg.slab:
@@ -409,4 +469,4 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                         else planes[k].samples) for k in range(len(t_arch))])
     from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
                                           and planes[k].from_arch) for k in range(len(t_arch))])
-    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv)
+    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv, tuple(int(k) for k in rejected))
