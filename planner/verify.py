@@ -132,10 +132,8 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
             Nrm = np.asarray(surface_normals, float)
         so = float(standoff if standoff is not None else traj.spray.get("standoff", 1.5))
         sigma = float(traj.spray.get("sigma_ref", 0.15))
-        probe = P[:: max(len(P) // 500, 1)]
-        spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
-        # points a footprint holds inside the surface (half of it at an edge)
-        full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
+        # point spacing, and the points a footprint holds inside the surface (half of it at an edge)
+        spacing, full = surface_stats(tree, P, sigma)
         so_err_l, ang_l, no_hit, off_edge = [], [], 0, 0
         for c0 in range(0, len(spray_idx), 4000):  # in chunks: bounded memory on long jobs
             so_err, ang, miss, edge = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so, sigma,
@@ -161,43 +159,70 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
     return VerifyReport(ok, len(q), checked, viol, worst, off_edge)
 
 
-def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
-              so: float, sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Standoff errors [m] and angles [deg] of the spray samples ``idx``.
+def surface_stats(tree: cKDTree, P: np.ndarray, sigma: float) -> tuple[float, float]:
+    """(point spacing [m], points a footprint holds inside the surface) of a surface cloud."""
+    probe = P[:: max(len(P) // 500, 1)]
+    spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+    full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
+    return spacing, full
 
-    Also returns how many met no surface and how many aimed at or just past its edge (a
-    footprint less than half on the surface, whose plane the edge's few points do not give).
+
+def pose_geometry(o: np.ndarray, a: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray, so: float,
+                  sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Standoff error [m], angle [deg] and status of nozzle poses (origins ``o``, axes ``a``).
+
+    Status 0: judged; 1: aimed at or just past the surface's edge (a footprint less than half
+    on the surface, whose plane the edge's few points do not give, or a miss within a
+    footprint of it): not judged; 2: meets no surface. Error and angle are NaN where not judged.
     """
-    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
-    o, a = Ts[:, :3, 3], Ts[:, :3, 2]
     # The hit: of the surface points near the expected hit, the one nearest the axis.
     kq = min(32, len(P))
     _, nn = tree.query(o + so * a, k=kq)
+    nn = nn.reshape(len(o), -1)
     V = P[nn] - o[:, None, :]
     axial = np.einsum("nkj,nj->nk", V, a)
     perp = np.linalg.norm(V - axial[..., None] * a[:, None, :], axis=2)
     j = np.argmin(perp, axis=1)
-    rows = np.arange(len(idx))
+    rows = np.arange(len(o))
     hit_ok = perp[rows, j] <= max(3 * spacing, 0.05)
     # A jet may aim just past the surface's edge (over a seam, below a foot): within a
     # footprint (2 sigma_ref) of the edge that is planned; farther out it meets no surface.
-    near = ~hit_ok & (perp[rows, j] <= max(3 * spacing, 0.05, 2 * sigma))
+    status = np.where(perp[rows, j] <= max(3 * spacing, 0.05, 2 * sigma), 1, 2)
     hit = nn[rows, j]
     # The surface the jet meets is the footprint's mean plane (points within 2 sigma_ref of
     # the hit): rock roughness below the footprint does not count as standoff error.
     ball = tree.query_ball_point(P[hit[hit_ok]], 2 * sigma)
-    on = np.array([len(b) >= 0.5 * full for b in ball], bool)
-    edge = int(np.count_nonzero(~on))
-    ball = [b for b, k in zip(ball, on, strict=True) if k]
-    hit_ok[np.flatnonzero(hit_ok)[~on]] = False
-    m_mean = np.array([P[b].mean(axis=0) for b in ball]).reshape(-1, 3)
-    n_mean = np.array([Nrm[b].mean(axis=0) for b in ball]).reshape(-1, 3)
+    lens = np.fromiter((len(b) for b in ball), int, len(ball))
+    on = lens >= 0.5 * full
+    judged = np.flatnonzero(hit_ok)[on]
+    status[judged] = 0
+    m_mean = np.zeros((len(judged), 3))
+    n_mean = np.zeros((len(judged), 3))
+    if len(judged):
+        members = np.concatenate([b for b, k in zip(ball, on, strict=True) if k]).astype(int)
+        starts = np.r_[0, np.cumsum(lens[on])[:-1]]
+        m_mean = np.add.reduceat(P[members], starts, axis=0) / lens[on][:, None]
+        n_mean = np.add.reduceat(Nrm[members], starts, axis=0)
     n_mean /= np.maximum(np.linalg.norm(n_mean, axis=1, keepdims=True), 1e-12)
-    a_ok, o_ok = a[hit_ok], o[hit_ok]
+    a_ok, o_ok = a[judged], o[judged]
     facing = np.sign(np.einsum("nj,nj->n", n_mean, -a_ok))
     n_mean = n_mean * facing[:, None]
     cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
-    ang = np.degrees(np.arccos(cosang))
+    err = np.full(len(o), np.nan)
+    ang = np.full(len(o), np.nan)
+    ang[judged] = np.degrees(np.arccos(cosang))
     dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
-    return (np.abs(dist_plane / np.maximum(cosang, 1e-6) - so), ang,
-            int(np.count_nonzero(~hit_ok & ~near)) - edge, int(np.count_nonzero(near)) + edge)
+    err[judged] = np.abs(dist_plane / np.maximum(cosang, 1e-6) - so)
+    return err, ang, status
+
+
+def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
+              so: float, sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Standoff errors [m] and angles [deg] of the judged spray samples ``idx``.
+
+    Also how many met no surface and how many aimed at or just past its edge (``pose_geometry``).
+    """
+    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
+    err, ang, status = pose_geometry(Ts[:, :3, 3], Ts[:, :3, 2], tree, P, Nrm, so, sigma, spacing, full)
+    ok = status == 0
+    return err[ok], ang[ok], int(np.count_nonzero(status == 2)), int(np.count_nonzero(status == 1))
