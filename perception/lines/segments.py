@@ -11,6 +11,7 @@ Hesse form: ``x cos(theta) + y sin(theta) = rho`` with theta in (-pi/2, pi/2] [r
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,19 +45,19 @@ class Line:
         return Line(float(rho), self.theta, self.length, self.y0 + dy, self.y1 + dy)
 
 
-_LSD = None
+_LSD = threading.local()  # one detector per thread: OpenCV's LSD object is not thread-safe
 
 
 def detect_segments(gray: np.ndarray) -> np.ndarray:
-    """(S, 4) segments ``[x1, y1, x2, y2]`` [px] by OpenCV's LSD on a uint8 image."""
+    """(S, 4) segments ``[x1, y1, x2, y2]`` [px] by OpenCV's LSD on a uint8 image (any thread)."""
     import cv2
 
-    global _LSD
-    if _LSD is None:
-        _LSD = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
+    lsd = getattr(_LSD, "detector", None)
+    if lsd is None:
+        lsd = _LSD.detector = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
     if gray.shape[0] < 4 or gray.shape[1] < 4:
         return np.zeros((0, 4))
-    lines = _LSD.detect(np.ascontiguousarray(gray))[0]
+    lines = lsd.detect(np.ascontiguousarray(gray))[0]
     return np.zeros((0, 4)) if lines is None else lines.reshape(-1, 4).astype(float)
 
 
