@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from kinematics.errors import BadInput, SprayplanError, Unreachable
 from kinematics.ik import NozzleIK
@@ -27,7 +26,6 @@ from planner.raster import SprayPass, raster_passes
 from planner.surface import ProfileSurface, fit_surface
 from planner.timing import PassSegment, Segment, pass_segment, ruckig_move, sample_segments
 from planner.trajectory import JointTrajectory
-from planner.verify import pose_geometry, surface_stats
 
 __all__ = ["BayReport", "PlanResult", "area_from_surface", "plan_areas"]
 
@@ -161,36 +159,6 @@ def _nozzle_targets(sp: SprayPass, standoff: float, tilt: float, mount: np.ndarr
     if np.any(sp.tilt_dir):
         u = math.cos(tilt) * N - math.sin(tilt) * lean
     return sp.surface + standoff * u, -u
-
-
-def _geometry_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, params: SprayParams) -> list:
-    """Split runs where the nozzle would break the verifier's tolerances on the area's own surface.
-
-    Rough rock (a real roadway's lower walls) can tilt or shift the footprint's mean plane
-    away from the smoothed surface the pass follows; there the jet would be off the standoff
-    band or over the angle limit, so those samples are left out and reported unreachable
-    rather than sprayed out of tolerance. The standoff must hold within 4.5 cm (the verifier's
-    tolerance is 5 cm) and the angle within half a degree of its limit, so that the timed
-    trajectory between IK samples still passes.
-    """
-    tree, P, Nrm, spacing, full = geo
-    err, ang, status = pose_geometry(O_noz, A, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
-    bad = (status == 0) & ((err > 0.045) | (ang > params.max_angle_deg - 0.5))
-    if not bad.any():
-        return runs
-    out = []
-    for s0, s1, Q in runs:
-        k = s0
-        while k < s1:
-            while k < s1 and bad[k]:
-                k += 1
-            j = k
-            while j < s1 and not bad[j]:
-                j += 1
-            if j - k >= 5:
-                out.append((k, j, Q[k - s0:j - s0]))
-            k = j
-    return out
 
 
 def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarray | None,
@@ -434,11 +402,6 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     all_points = (np.concatenate([a.points for a in areas]) if keep_off_points is None
                   else np.asarray(keep_off_points, float))
     clearance = Clearance(robot, all_points, cap=params.keep_off + 0.1)  # only near misses matter here
-    # the areas' own surface, as the verifier sees it: the jet's footprint plane
-    surf_pts = np.concatenate([a.points for a in areas])
-    surf_tree = cKDTree(surf_pts)
-    geo = (surf_tree, surf_pts, np.concatenate([a.normals for a in areas]),
-           *surface_stats(surf_tree, surf_pts, params.sigma_ref))
     segments: list[Segment] = []
     reports = []
     if home is not None:
@@ -484,8 +447,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             base_tilts = [0.8 * math.radians(params.max_angle_deg)] if sp.kind == "embed" else tilts
             for tilt in base_tilts:
                 O_noz, A = _nozzle_targets(sp, params.standoff, tilt, mount)
-                runs = _keep_off_runs(_geometry_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), O_noz, A, geo,
-                                                     params), clearance, params.keep_off)
+                runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:
                     best = (covered, tilt, O_noz, runs)

@@ -144,9 +144,7 @@ class ProfileSurface:
         median of sparse points would bring. Beyond the area's x range the nearest data is
         extended; beyond its s range the profile continues along its end tangent. The normal
         is the mean of the area's normals within ``normal_radius`` [m] (default ``radius``) of
-        the sample in 3-D (the footprint), its inliers only, and the sample is then moved along
-        it onto the mean plane of those points: on rough rock the median depth alone left the
-        jet 5 cm or more off the standoff against the footprint it meets.
+        the sample in 3-D (the footprint), its inliers only.
         """
         x = np.asarray(x, float)
         s = np.asarray(s, float)
@@ -162,7 +160,7 @@ class ProfileSurface:
         balls = tree3.query_ball_point(P, normal_radius if normal_radius else radius)
         few = np.flatnonzero(np.fromiter((len(b) < 3 for b in balls), bool, len(balls)))
         if len(few):
-            near = np.atleast_2d(tree3.query(P[few], k=min(8, len(pts)))[1])
+            near = tree3.query(P[few], k=min(8, len(pts)))[1].reshape(len(few), -1)
             for i, row in zip(few, near, strict=True):
                 balls[i] = list(np.atleast_1d(row))
         lens = np.fromiter((len(b) for b in balls), int, len(balls))
@@ -170,9 +168,6 @@ class ProfileSurface:
         starts = np.r_[0, np.cumsum(lens)[:-1]]
         N = np.add.reduceat(nrms[members], starts, axis=0)
         N /= np.linalg.norm(N, axis=1, keepdims=True)
-        # onto the footprint's mean plane, the surface the jet meets (and the verifier judges)
-        M = np.add.reduceat(pts[members], starts, axis=0) / lens[:, None]
-        P = P + np.sum((M - P) * N, axis=1, keepdims=True) * N
         return P, N
 
 
