@@ -238,6 +238,28 @@ def _move_clear(move: Segment, clearance: Clearance, keep_off: float) -> bool:
     return bool(np.all(c >= keep_off))
 
 
+def _brake_room(seg: PassSegment, lim, clearance: Clearance, keep_off: float) -> tuple[PassSegment, float]:
+    """``seg`` shortened at its end until the boom can brake from it clear of the surface.
+
+    A run that ends at the keep-off distance ends at speed, and braking carries the boom on
+    (a telescope extending at half a metre a second travels centimetres more). Returns the
+    segment and the length given up [m] (none if no shortening of up to 0.8 m helps).
+    """
+    zero = np.zeros(len(lim.names))
+    for d in (0.0, 0.05, 0.1, 0.2, 0.4, 0.8):
+        if d > 0.5 * seg.length:
+            break
+        cut = seg.trimmed(0.0, d) if d else seg
+        end = cut.end_state()
+        try:
+            brake = ruckig_move(lim, end, (end[0], zero, zero), seg.area_id, "brake")
+        except SprayplanError:
+            continue
+        if _move_clear(brake, clearance, keep_off):
+            return cut, d
+    return seg, 0.0
+
+
 def _settle(segments: list, pending: dict | None, state: tuple) -> tuple:
     """No turnaround follows the pending line after all: give it back its full end."""
     if pending is None:
@@ -462,6 +484,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 whole_head, whole_tail = s0 == 0, s1 == len(O_noz)
                 speed = speeds[sp.layer] if sp.kind == "line" else sp.speed
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
+                if not whole_tail:  # the run stops at the keep-off distance, at speed: room to brake
+                    seg, given_up = _brake_room(seg, lim, clearance, params.keep_off)
+                    if given_up:
+                        lost_n = min(int(round(given_up / params.sample_step)), s1 - s0 - 1)
+                        mask[s1 - lost_n:s1] = False
+                        s1 -= lost_n
                 if seg.speed < 0.5 * speed:
                     # at under half its speed the pass would lay twice its layer: skip it and say so
                     mask[s0:s1] = False

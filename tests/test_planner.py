@@ -1,6 +1,7 @@
 """The spray planner: raster order, speeds, limits, geometry, unreachable parts, properties."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -230,3 +231,27 @@ def test_samples_lie_where_asked_on_a_coarse_point_grid():
     gaps = np.linalg.norm(np.diff(P, axis=0), axis=1)
     assert np.allclose(gaps, 0.375, atol=0.015), gaps
     assert np.allclose(np.linalg.norm(N, axis=1), 1.0)
+
+
+def test_a_run_cut_short_by_the_keep_off_leaves_room_to_brake(boom):
+    # Recorded from the demo's scene perceived with a spurious bay at the boom's near reach:
+    # an embed run that the keep-off distance ends after 12 cm, with the telescope extending.
+    # Braking from its end carried the boom within 0.3 m of the scan, no move from there kept
+    # off the rock, and every pass of the next bay was skipped (0 of 121 planned).
+    from planner.clearance import Clearance
+    from planner.plan import _brake_room, _move_clear
+
+    case = np.load(Path(__file__).parent / "data" / "brake_room_case.npz")
+    seg = PassSegment(case["sigma"], case["Q"], float(case["speed"]), 0, "embed", 0, float(case["speed"]))
+    clearance = Clearance(boom, case["points"].astype(float), cap=0.4)
+    zero = np.zeros(boom.nq)
+    end = seg.end_state()
+    assert clearance.of(end[0][None])[0][0] >= 0.3  # the run itself keeps off
+    from planner.timing import ruckig_move
+
+    assert not _move_clear(ruckig_move(boom.limits, end, (end[0], zero, zero)), clearance, 0.3)
+    cut, given_up = _brake_room(seg, boom.limits, clearance, 0.3)
+    assert 0 < given_up <= 0.5 * seg.length
+    assert cut.length == pytest.approx(seg.length - given_up)
+    stop = cut.end_state()
+    assert _move_clear(ruckig_move(boom.limits, stop, (stop[0], zero, zero)), clearance, 0.3)
