@@ -18,7 +18,8 @@ def test_plan_and_verify_a_bay(tmp_path):
     areas = tmp_path / "spray_areas.json"
     areas.write_text(json.dumps(areas_to_json([synth_bay(11.075, 11.925)])))
     out = tmp_path / "run" / "trajectory.json"
-    r = sprayplan("plan", areas, "--out", out, "--csv", tmp_path / "t.csv", "--target-thickness", "0.05")
+    r = sprayplan("plan", areas, "--out", out, "--csv", tmp_path / "t.csv", "--target-thickness", "0.05",
+                  "--seam-embed-factor", "0.5", "--no-spray-turnarounds")
     assert r.returncode == 0, r.stderr + r.stdout
     assert "OK:" in r.stdout and "efficiency" in r.stdout
     traj = json.loads(out.read_text())
@@ -27,6 +28,7 @@ def test_plan_and_verify_a_bay(tmp_path):
     assert traj["limits"]["telescope"]["position"] == [7.012, 15.012]
     report = json.loads((tmp_path / "run" / "trajectory_report.json").read_text())
     assert report["verify"]["ok"] and report["spray"]["target_thickness"] == 0.05
+    assert report["spray"]["seam_embed_factor"] == 0.5 and report["spray"]["spray_turnarounds"] is False
     assert (tmp_path / "t.csv").read_text().startswith("time_from_start,slew_pos")
     r = sprayplan("verify", out)
     assert r.returncode == 0 and r.stdout.startswith("OK")
@@ -54,5 +56,7 @@ def test_plan_bad_input(tmp_path):
     assert r.returncode == 2
     r = sprayplan("plan", bad, "--out", tmp_path / "t.json", "--dt", "0.5")
     assert r.returncode == 2 and "dt" in r.stderr
+    r = sprayplan("plan", bad, "--out", tmp_path / "t.json", "--seam-embed-factor", "-1")
+    assert r.returncode == 2 and "seam_embed_factor" in r.stderr
     r = sprayplan("verify", bad)
     assert r.returncode == 2 and "trajectory" in r.stderr

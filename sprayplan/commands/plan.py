@@ -18,6 +18,12 @@ SPRAY_FLAGS = {  # flag -> SprayParams key
     "--flow-rate": "flow_rate_m3_h", "--rebound": "rebound", "--sigma-ref": "sigma_ref",
     "--layer-max": "layer_max", "--max-angle-deg": "max_angle_deg",
     "--spacing-factor": "spacing_factor", "--dt": "dt",
+    "--overrun": "overrun", "--foot-overrun-factor": "foot_overrun_factor",
+    "--seam-overlap-factor": "seam_overlap_factor", "--seam-embed-factor": "seam_embed_factor",
+    "--embed-speed": "embed_speed", "--keep-off": "keep_off",
+}
+SPRAY_SWITCHES = {  # flag -> SprayParams key of an on/off switch
+    "--spray-turnarounds": "spray_turnarounds", "--embed-arches": "embed_arches",
 }
 
 
@@ -29,9 +35,20 @@ def add_spray_args(p: argparse.ArgumentParser) -> None:
     helps = {"standoff": "[m] (1.5)", "target_thickness": "[m] (0.10)", "flow_rate_m3_h": "[m3/h] (10)",
              "rebound": "share lost (0.10)", "sigma_ref": "footprint std at the standoff [m] (0.15)",
              "layer_max": "thickest layer [m] (0.07)", "max_angle_deg": "off the normal [deg] (10)",
-             "spacing_factor": "line spacing / sigma_ref (2.5)", "dt": "sample period [s] (0.02)"}
+             "spacing_factor": "line spacing / sigma_ref (2.5)", "dt": "sample period [s] (0.02)",
+             "overrun": "half an arch flange: lines run that far past the bay edge [m] (0.075)",
+             "foot_overrun_factor": "how far the line comb runs past each foot, / sigma_ref (0.667)",
+             "seam_overlap_factor": "how far lines run past an arch that ends the job, / sigma_ref (0)",
+             "seam_embed_factor": "extra an arch that ends the job gets from its embed pass (1.4)",
+             "embed_speed": "nozzle speed of the arch-embedding passes [m/s] (0.3)",
+             "keep_off": "least distance of nozzle and boom from the surface [m] (0.3)"}
     for flag, key in SPRAY_FLAGS.items():
         g.add_argument(flag, dest=key, type=float, default=None, help=helps[key])
+    switch_helps = {"spray_turnarounds": "spray through the turnarounds above the arches (on)",
+                    "embed_arches": "begin the first layer with passes along each arch edge (on)"}
+    for flag, key in SPRAY_SWITCHES.items():
+        g.add_argument(flag, dest=key, action=argparse.BooleanOptionalAction, default=None,
+                       help=switch_helps[key])
 
 
 def spray_params_from_args(args: argparse.Namespace):
@@ -45,7 +62,7 @@ def spray_params_from_args(args: argparse.Namespace):
         from sim.scene import load_scene
 
         base = asdict(load_scene(args.scene).spray)
-    for key in SPRAY_FLAGS.values():
+    for key in [*SPRAY_FLAGS.values(), *SPRAY_SWITCHES.values()]:
         v = getattr(args, key, None)
         if v is not None:
             base[key] = v
