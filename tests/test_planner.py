@@ -255,3 +255,20 @@ def test_a_run_cut_short_by_the_keep_off_leaves_room_to_brake(boom):
     assert cut.length == pytest.approx(seg.length - given_up)
     stop = cut.end_state()
     assert _move_clear(ruckig_move(boom.limits, stop, (stop[0], zero, zero)), clearance, 0.3)
+
+
+def test_a_move_from_speed_is_checked_against_the_limits_it_really_reaches(boom):
+    # Recorded on the large-overbreak scene: leaving an embed pass with the telescope
+    # retracting at 0.485 m/s. Ruckig reported the telescope's minimum as 7.029 m; sampled,
+    # the move reached 7.001 m, below the 7.012 m limit, and the demo failed its limit check.
+    from planner.timing import ruckig_move
+
+    start = ([-0.31848974988064604, -0.18889427538554912, 7.165159824891853, 1.6984683260578728,
+              -1.4049017243263753], [-0.03439511501564682, 0.022539351558768107, -0.485, -0.012976670235410425,
+                                     0.2553156184003751], [0.0] * 5)
+    target = ([0.16458753119140035, 0.2769497466676479, 7.610261315134833, 1.642971960890907, 1.0322186152528305],
+              [-0.0021852984198273318, 0.032108769662716016, -0.1498300404035577, -0.030449621568479735,
+               -0.0972235222411947], [0.0] * 5)
+    start, target = (tuple(np.array(v) for v in s) for s in (start, target))
+    with pytest.raises(SprayplanError, match="position limits"):  # the planner then takes another way
+        ruckig_move(boom.limits, start, target)

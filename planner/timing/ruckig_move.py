@@ -35,9 +35,16 @@ class RuckigMove(Segment):
         return out[0], out[1], out[2]
 
     def position_extrema(self) -> tuple[np.ndarray, np.ndarray]:
-        """Least and greatest position of each joint over the move."""
+        """Least and greatest position of each joint over the move.
+
+        Ruckig's own extrema are combined with the positions every 10 ms: on a move that
+        starts at speed, Ruckig 0.19 reported a telescope minimum of 7.029 m where the
+        trajectory itself reached 7.001 m, 11 mm past the limit it was checked against.
+        """
         ext = self._traj.position_extrema
-        return np.array([e.min for e in ext]), np.array([e.max for e in ext])
+        lo, hi = np.array([e.min for e in ext]), np.array([e.max for e in ext])
+        q, _, _ = self.evaluate(np.linspace(0.0, self.duration, max(int(self.duration / 0.01), 1) + 1))
+        return np.minimum(lo, q.min(axis=0)), np.maximum(hi, q.max(axis=0))
 
 
 def ruckig_trajectory(limits: JointLimits, start: tuple, target: tuple | None, what: str,
