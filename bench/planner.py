@@ -75,7 +75,7 @@ def main() -> None:
     noe = plan_areas(bays, robot, params, raster=noether_raster)
     print("planner benchmark (AMV 4200H, synthetic default-scene bays), medians on this machine")
     print(f"plan one bay: median {statistics.median(times):.2f} s over 3 runs (target 2 s, goal 0.5 s)")
-    print("a three-bay job (bays 0 and 2 end it: their lines overlap the neighbouring lining by the seam overlap)")
+    print("a three-bay job (bays 0 and 2 end it: their seams take the slower embed passes, seam_embed_factor)")
     print(f"{'bay':>4}{'lower s':>10}{'ours s':>10}{'eff':>7}{'turn off s':>12}{'eff':>7}{'rest-rest s':>13}"
           f"{'eff':>7}{'noether s':>11}{'eff':>7}{'ours/rr':>9}")
     for b, f, n in zip(ours.bays, off.bays, noe.bays, strict=True):

@@ -10,6 +10,7 @@ given, ``base_link`` through the boom's FK).
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -361,6 +362,10 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
         raise BadInput(source, f"points must be (N, 3), got {pts.shape}")
     T = np.eye(4) if T_frame_lidar is None else np.asarray(T_frame_lidar, dtype=float)
 
+    # The scan's voxel grid and its projection need no image result: another core builds them
+    # while this one detects and refines the arches (NumPy and OpenCV release the GIL).
+    pre = _POOL.submit(_scan_prework, pts, calib, cfg) if len(pts) else None
+
     def empty(reason: str, arches=(), proj=None) -> CaptureResult:
         return CaptureResult(frame, list(arches), [None] * len(arches), [], proj, times, reason,
                              cpu_times=clock.cpu)
@@ -391,7 +396,7 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     if len(arches) < 2:
         return empty(f"{source}: one arch only; a bay needs two adjacent arches", arches)
 
-    proj = project_cloud(pts, calib, cfg.min_depth)
+    proj, grid = pre.result() if pre is not None else (project_cloud(pts, calib, cfg.min_depth), None)
     clock.lap("project")
     if len(pts) and proj.behind == len(pts):
         raise BadInput(calib_source, f"every one of the {len(pts)} LiDAR points of {source} is behind "
@@ -445,7 +450,7 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
         up = np.linalg.inv(T)[:3, :3] @ np.array([0.0, 0.0, 1.0]) if T_frame_lidar is not None else None
         sa = scan_arches(pts, planes, [(i, j) for i, j, *_ in bay_lidar], cfg.scan, voxel=cfg.voxel,
                          view=calib.T_lidar_camera[:3, 2], up=up, max_up=cfg.max_up, d_th=cfg.d_th,
-                         min_cluster_share=cfg.min_cluster_share, min_points=cfg.min_bay_points)
+                         min_cluster_share=cfg.min_cluster_share, min_points=cfg.min_bay_points, grid=grid)
         if isinstance(sa, str):
             notes.append(f"refinement in the scan not used: {sa}")
             bad = set(getattr(sa, "unsupported", ()))
@@ -475,6 +480,15 @@ def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibra
     clock.lap("transform")
     reason = None if bays else f"{source}: no bay found (" + ("; ".join(notes) or "no points between arches") + ")"
     return CaptureResult(frame, arches, planes, bays, proj, times, reason, notes, clock.cpu)
+
+
+_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="perceive-scan")
+
+
+def _scan_prework(pts: np.ndarray, calib: Calibration, cfg: FusionConfig) -> tuple:
+    """The cloud's projection into the image, and its voxel grid when the scan refines."""
+    proj = project_cloud(pts, calib, cfg.min_depth)
+    return proj, (voxel_grid(pts, cfg.voxel) if cfg.refine_scan else None)
 
 
 def _cluster(pts: np.ndarray, raw: np.ndarray, cfg: FusionConfig):

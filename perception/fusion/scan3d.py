@@ -276,14 +276,16 @@ def _nearest_gap(x: np.ndarray, t: np.ndarray) -> np.ndarray:
 def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[tuple[int, int]],
                 cfg: ScanConfig | None = None, *, voxel: float = 0.05, view: np.ndarray | None = None,
                 up: np.ndarray | None = None, max_up: float = 0.8, d_th: float = 0.3,
-                min_cluster_share: float = 0.2, min_points: int = 30) -> ScanArches | str:
+                min_cluster_share: float = 0.2, min_points: int = 30,
+                grid: tuple | None = None) -> ScanArches | str:
     """Refine the arch planes of one capture in its scan and select each bay's points in 3-D.
 
     points: (N, 3) the scan [m] (any frame, sensor at the origin); planes: first planes of the
     image's arches (None where unknown); pairs: (i, j) arches with a bay between them in the
     image; voxel: the output spacing; view: the camera's optical axis in the scan's frame
     (None: frontal); up: the frame's up direction in the scan's frame (None: no floor test).
-    Returns a string saying why where the scan is not to be trusted.
+    grid: ``voxel_grid(points, voxel)`` when already computed (perceive_capture builds it while
+    the image is refined). Returns a string saying why where the scan is not to be trusted.
     """
     from scipy.spatial import cKDTree
 
@@ -308,7 +310,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     ends = [t_img[order[-1]] + spacing, t_img[order[0]] - spacing] if frontal else []
 
     # one 5 cm grid of the scan; everything below works on its voxels
-    inv, V, cnt = voxel_grid(pts, voxel)
+    inv, V, cnt = grid if grid is not None else voxel_grid(pts, voxel)
     tv = V @ n
     span = (tv > t_img[order[0]] - spacing - cfg.slab) & (tv < t_img[order[-1]] + spacing + cfg.slab)
     in_span = np.flatnonzero(span)
