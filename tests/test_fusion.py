@@ -284,16 +284,21 @@ def test_voxel_merge_and_overlap_precision():
         overlap_precision(found, truth[:3])
 
 
-def test_frontal_with_the_shipped_detector(scenes, boom):
-    """The production path: boxes from the shipped int8 detector, not the truth."""
+def _with_shipped_detector(cs, boom):
+    """Every capture of a simulated capture set perceived with the shipped detector's boxes."""
     from perception.detection import ArchDetector
 
-    cs, _ = scenes["frontal"]
     det = ArchDetector()
     calib = _calib(cs)
-    results = [perceive_capture(s.points, i.image, calib, detector=det, frame="base_link",
-                                T_frame_lidar=boom.T_base_frame(q, "lidar"))
-               for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+    return [perceive_capture(s.points, i.image, calib, detector=det, frame="base_link",
+                             T_frame_lidar=boom.T_base_frame(q, "lidar"))
+            for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+
+
+def test_frontal_with_the_shipped_detector(scenes, boom):
+    """The production path: boxes from the shipped int8 detector, not the truth."""
+    cs, _ = scenes["frontal"]
+    results = _with_shipped_detector(cs, boom)
     overlap, precision = pooled_scores(cs, results)
     assert overlap >= TOL["fusion_frontal_overlap"] and precision >= TOL["fusion_frontal_precision"]
     areas, _ = merge_captures(results)
@@ -333,16 +338,10 @@ def test_a_false_arch_is_rejected_by_the_scan(scenes, boom):
 def test_inclined_with_the_shipped_detector(scenes, boom):
     """Oblique views, the production path: the detector's false arches on them are rejected by the
     scan (no slab standing out of the rock at their planes), so no merged plane is metres off."""
-    from perception.detection import ArchDetector
-
     cs, _ = scenes["inclined"]
-    det = ArchDetector()
-    calib = _calib(cs)
-    results = [perceive_capture(s.points, i.image, calib, detector=det, frame="base_link",
-                                T_frame_lidar=boom.T_base_frame(q, "lidar"))
-               for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+    results = _with_shipped_detector(cs, boom)
     overlap, precision = pooled_scores(cs, results)
-    # the issue's 0.90 overlap is met here (0.91); precision 0.92 (target 0.95) is not yet
+    # the issue's 0.90 overlap is met here; its 0.95 precision not on every seed yet (docs/fusion.md)
     assert overlap >= 0.90 and precision >= 0.90  # before the scan's support check: 0.82 / 0.85
     areas, _ = merge_captures(results)
     arch_x = np.array([a["x"] for a in cs.truth["arches"]])
