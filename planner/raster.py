@@ -99,11 +99,12 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                   seams: tuple[bool, bool] = (True, True)) -> list[SprayPass]:
     """The ordered spray passes of one bay (before IK; poses follow from the normals).
 
-    Lines run from ``x_ends[0]`` to ``x_ends[1]`` (default: each arch plane plus ``overrun``
-    and ``seam_overlap``); across the profile they reach ``foot_overrun`` past each foot;
-    the planner sets them to the middle of an arch that two bays of the job share, so that
-    neighbouring bays' lines meet there whichever arch face perception reports.
-    ``seams`` says which arch ends the job: its embed pass lays ``seam_embed_factor`` more.
+    ``arch_x`` are the bay's edges along the axis: the arches' flange faces, ``overrun``
+    inside their centre planes; the embed passes run along them. Lines run from ``x_ends[0]``
+    to ``x_ends[1]`` (default: each edge plus ``overrun`` and ``seam_overlap``, that is the
+    arch's centre plus the seam overlap); across the profile they reach ``foot_overrun`` past
+    each foot. ``seams`` says which arch ends the job: its embed pass lays
+    ``seam_embed_factor`` more.
     """
     step = params.sample_step
     radius = max(params.sigma_ref, 2 * step)
@@ -141,8 +142,9 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
                                          float("nan"), tuple(float(v) for v in lean)))
         # at an arch that ends the job the first layer also leaves a share of the embed
         # pass's extra to it (measured: 40 %; the rest fills the seam the comb leaves thin)
-        k0, k1 = (1 + _SEAM_STRIP_SHARE * params.seam_embed_factor * seam for seam in seams)
-        lx0, lx1 = (x0 + k0 * e, x1 - k1 * e) if layer == 0 else (x0, x1)
+        e0, e1 = (min((1 + _SEAM_STRIP_SHARE * params.seam_embed_factor * seam) * e, 0.4 * (x1 - x0))
+                  for seam in seams)
+        lx0, lx1 = (x0 + e0, x1 - e1) if layer == 0 else (x0, x1)
         nx = max(int(np.ceil((lx1 - lx0) / step)), 1) + 1
         xs = np.linspace(lx0, lx1, nx)
         for side in combs[layer]:
