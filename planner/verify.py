@@ -132,8 +132,10 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
             Nrm = np.asarray(surface_normals, float)
         so = float(standoff if standoff is not None else traj.spray.get("standoff", 1.5))
         sigma = float(traj.spray.get("sigma_ref", 0.15))
-        # point spacing, and the points a footprint holds inside the surface (half of it at an edge)
-        spacing, full = surface_stats(tree, P, sigma)
+        probe = P[:: max(len(P) // 500, 1)]
+        spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+        # points a footprint holds inside the surface (half of it at an edge)
+        full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
         so_err_l, ang_l, no_hit, off_edge = [], [], 0, 0
         for c0 in range(0, len(spray_idx), 4000):  # in chunks: bounded memory on long jobs
             so_err, ang, miss, edge = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so, sigma,
@@ -159,22 +161,15 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
     return VerifyReport(ok, len(q), checked, viol, worst, off_edge)
 
 
-def surface_stats(tree: cKDTree, P: np.ndarray, sigma: float) -> tuple[float, float]:
-    """(point spacing [m], points a footprint holds inside the surface) of a surface cloud."""
-    probe = P[:: max(len(P) // 500, 1)]
-    spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
-    full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
-    return spacing, full
+def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
+              so: float, sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Standoff errors [m] and angles [deg] of the spray samples ``idx``.
 
-
-def pose_geometry(o: np.ndarray, a: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray, so: float,
-                  sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Standoff error [m], angle [deg] and status of nozzle poses (origins ``o``, axes ``a``).
-
-    Status 0: judged; 1: aimed at or just past the surface's edge (a footprint less than half
-    on the surface, whose plane the edge's few points do not give, or a miss within a
-    footprint of it): not judged; 2: meets no surface. Error and angle are NaN where not judged.
+    Also returns how many met no surface and how many aimed at or just past its edge (a
+    footprint less than half on the surface, whose plane the edge's few points do not give).
     """
+    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
+    o, a = Ts[:, :3, 3], Ts[:, :3, 2]
     # The hit: of the surface points near the expected hit, the one nearest the axis.
     kq = min(32, len(P))
     _, nn = tree.query(o + so * a, k=kq)
@@ -208,21 +203,6 @@ def pose_geometry(o: np.ndarray, a: np.ndarray, tree: cKDTree, P: np.ndarray, Nr
     facing = np.sign(np.einsum("nj,nj->n", n_mean, -a_ok))
     n_mean = n_mean * facing[:, None]
     cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
-    err = np.full(len(o), np.nan)
-    ang = np.full(len(o), np.nan)
-    ang[judged] = np.degrees(np.arccos(cosang))
     dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
-    err[judged] = np.abs(dist_plane / np.maximum(cosang, 1e-6) - so)
-    return err, ang, status
-
-
-def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
-              so: float, sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Standoff errors [m] and angles [deg] of the judged spray samples ``idx``.
-
-    Also how many met no surface and how many aimed at or just past its edge (``pose_geometry``).
-    """
-    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
-    err, ang, status = pose_geometry(Ts[:, :3, 3], Ts[:, :3, 2], tree, P, Nrm, so, sigma, spacing, full)
-    ok = status == 0
-    return err[ok], ang[ok], int(np.count_nonzero(status == 2)), int(np.count_nonzero(status == 1))
+    return (np.abs(dist_plane / np.maximum(cosang, 1e-6) - so), np.degrees(np.arccos(cosang)),
+            int(np.count_nonzero(status == 2)), int(np.count_nonzero(status == 1)))
