@@ -173,6 +173,17 @@ def test_area_in_wrong_frame(boom, bay):
         plan_areas([moved], boom)
 
 
+def test_arch_planes_closer_than_two_flanges(boom, bay):
+    # the planes are the arches' centres: 0.1 m apart leaves no bay between two 0.15 m flanges
+    from perception.area import SprayArea
+
+    x = bay.arch_x[0]
+    squeezed = SprayArea(bay.id, bay.points, bay.normals, (x, x + 0.1),
+                         np.array([[1.0, 0, 0, -x], [1.0, 0, 0, -(x + 0.1)]]), 1.0)
+    with pytest.raises(BadInput, match="spray area 0.*no bay between"):
+        plan_areas([squeezed], boom)
+
+
 def test_params_reject_unknown_and_bad_values():
     with pytest.raises(BadInput, match="unknown keys"):
         SprayParams.from_dict({"standof": 1.5})
