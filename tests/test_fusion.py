@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections import deque
 
+import math
+
 import numpy as np
 import pytest
 
@@ -147,6 +149,19 @@ def test_frontal_areas_for_the_planner(scenes):
         assert np.mean(np.einsum("ij,ij->i", a.normals, inward) > 0) > 0.97
         assert min(np.linalg.norm(a.points - s, axis=1).min() for s in sensors) > 1.0
     assert areas[0].arch_x[1] == pytest.approx(areas[1].arch_x[0], abs=0.02)  # shared arch
+
+
+def test_normals_at_the_wall_feet_are_the_walls(scenes):
+    # The frontal scene's walls stand vertical up to 3.5 m. At their feet the rock normals'
+    # neighbourhood also held the floor, which tilted them 25-40 deg up (nz 0.42-0.66 in the
+    # demo's bays): the planner then aimed at the feet from above, 30-60 deg off the wall.
+    cs, runs = scenes["frontal"]
+    areas, _ = merge_captures(runs["ours"])
+    for a in areas:
+        foot = a.points[:, 2] < 0.3
+        assert foot.sum() > 30
+        nz = np.abs(a.normals[foot, 2])
+        assert np.median(nz) < math.sin(math.radians(8)) and np.percentile(nz, 90) < math.sin(math.radians(20))
 
 
 def test_detector_path_and_stage_times(scenes):

@@ -239,6 +239,33 @@ def pca_normals(P: np.ndarray, k: int, tree=None, towards: np.ndarray | None = N
     return (n, idx) if return_index else n
 
 
+def _without_floor(C: np.ndarray, NC: np.ndarray, floor: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Rock normals with the floor left out of the PCA of the wall cells beside it.
+
+    At a wall's foot the ``k`` nearest coarse cells take in the floor, which tilts the wall's
+    normal up by 30-60 deg (measured on the demo's bays): the nozzle would then aim at the
+    foot from above and meet the wall at that angle. Those cells are fitted again on their
+    nearest cells that are not floor; everything else keeps its normal. ``idx``: the (N, k)
+    neighbours of the first fit.
+    """
+    k = idx.shape[1]
+    if not floor.any() or (~floor).sum() < max(k, 3):
+        return NC
+    touched = np.flatnonzero(~floor & floor[idx].any(axis=1))
+    if not len(touched):
+        return NC
+    wall = np.flatnonzero(~floor)
+    from scipy.spatial import cKDTree
+
+    _, nn = cKDTree(C[wall]).query(C[touched], k=min(k, len(wall)))
+    nb = C[wall[nn.reshape(len(touched), -1)]]
+    n = least_eigvec(scatter_matrices(nb - nb.mean(axis=1, keepdims=True)))
+    n[np.einsum("ij,ij->i", NC[touched], n) < 0] *= -1  # the side the first fit faced
+    out = NC.copy()
+    out[touched] = n
+    return out
+
+
 def _hits(tv, cand, tc, cfg):
     """Indices of hit voxels near offset tc, the robust core of them (within max_half_width of their median).
 
@@ -322,7 +349,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     if len(C) < 10:
         return "too few rock points between the arches"
     tree = cKDTree(C)
-    NC = pca_normals(C, cfg.rock_k, tree)
+    NC, NC_idx = pca_normals(C, cfg.rock_k, tree, return_index=True)
     rock = np.full(len(V), -1)
     rock[ref_m] = g_inv
     need = np.flatnonzero(span & ~ref_m)
@@ -437,8 +464,12 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     fin = np.isfinite(t_arch)
     t_fin, clear = t_arch[fin], hw[fin] + cfg.margin
     good = has.copy()
+    NB = NC  # the bays' normals
     if up is not None:
-        good &= NC[np.maximum(rock, 0)] @ np.asarray(up, dtype=float) <= max_up  # facing up: the floor
+        up = np.asarray(up, dtype=float)
+        floor = NC @ up > max_up
+        good &= ~floor[np.maximum(rock, 0)]  # facing up: the floor
+        NB = _without_floor(C, NC, floor, NC_idx)
     low = has & (np.nan_to_num(h, nan=np.inf) < cfg.rock_height)
     bays = []
     for i, j in pairs:
@@ -466,7 +497,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         keep = np.zeros(len(V), bool)
         keep[sel] = True
         raw = np.flatnonzero(keep[inv])  # the scan points of those voxels
-        bays.append((i, j, raw, ncand, V[sel], NC[rock[sel]]))
+        bays.append((i, j, raw, ncand, V[sel], NB[rock[sel]]))
     samples = np.array([hits[k] if hits[k] > 0 else (abs(hits[k]) if k >= len(planes) or planes[k] is None
                         else planes[k].samples) for k in range(len(t_arch))])
     from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
