@@ -64,11 +64,23 @@ _SEAM_STRIP_SHARE = 0.4  # share of a seam embed pass's extra taken from the fir
 def _smooth(P: np.ndarray, N: np.ndarray, step: float, length: float) -> tuple[np.ndarray, np.ndarray]:
     """Gaussian smoothing along the pass: a nozzle path and normals free of surface noise."""
     sig = max(length / step, 1.0)
-    # Smooth the deviation from the chord, so that the ends stay where they are.
-    chord = P[0] + np.linspace(0.0, 1.0, len(P))[:, None] * (P[-1] - P[0])
-    Ps = chord + gaussian_filter1d(P - chord, sig, axis=0, mode="nearest")
-    Ns = gaussian_filter1d(N, sig, axis=0, mode="nearest")
-    return Ps, Ns / np.linalg.norm(Ns, axis=1, keepdims=True)
+    # Odd reflection about both ends keeps the ends where they are and a path's slope there:
+    # padding with the end value ("nearest") bent the last 10 cm of a pass that ends on a
+    # curve (an embed pass at the apex aimed 4.7 cm off the standoff there, measured).
+    return _odd_smooth(P, sig), _unit(gaussian_filter1d(N, sig, axis=0, mode="nearest"))
+
+
+def _odd_smooth(X: np.ndarray, sig: float) -> np.ndarray:
+    """Gaussian smoothing along axis 0, the signal continued by odd reflection about its ends."""
+    n = min(len(X) - 1, int(np.ceil(4 * sig)))
+    if n < 1:
+        return X.copy()
+    pad = np.concatenate([2 * X[0] - X[n:0:-1], X, 2 * X[-1] - X[-2:-n - 2:-1]])
+    return gaussian_filter1d(pad, sig, axis=0, mode="nearest")[n:n + len(X)]
+
+
+def _unit(N: np.ndarray) -> np.ndarray:
+    return N / np.linalg.norm(N, axis=1, keepdims=True)
 
 
 def _line_combs(surf: ProfileSurface, params: SprayParams) -> tuple[list[list[np.ndarray]], float]:
