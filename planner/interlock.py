@@ -163,6 +163,16 @@ def apply_interlock(traj: JointTrajectory, robot, people, cfg: InterlockConfig |
     return InterlockResult(traj, False)
 
 
+def _shift_leaned(leaned, t0: float, t1: float, shift: float) -> tuple:
+    """The planned-lean intervals clipped to [t0, t1] of the original, moved by ``shift`` [s]."""
+    out = []
+    for a, b, deg in leaned:
+        a, b = max(a, t0), min(b, t1)
+        if b > a:
+            out.append((a + shift, b + shift, deg))
+    return tuple(out)
+
+
 def _cut(traj, limits, k, person, clearance, reason, cfg, hold) -> InterlockResult:
     state = (traj.positions[k], traj.velocities[k], traj.accelerations[k])
     stop = _stop(limits, state, cfg.margin)
@@ -175,7 +185,8 @@ def _cut(traj, limits, k, person, clearance, reason, cfg, hold) -> InterlockResu
     out = JointTrajectory(traj.joint_names, traj.dt, np.arange(K) * traj.dt,
                           np.vstack([traj.positions[:k + 1], p]), np.vstack([traj.velocities[:k + 1], v]),
                           np.vstack([traj.accelerations[:k + 1], a]),
-                          np.r_[traj.spray_on[:k], np.zeros(1 + len(p), bool)], traj.spray, traj.limits)
+                          np.r_[traj.spray_on[:k], np.zeros(1 + len(p), bool)], traj.spray, traj.limits,
+                          _shift_leaned(traj.leaned, 0.0, traj.time_from_start[k], 0.0))
     lo, hi = out.positions.min(0), out.positions.max(0)
     if np.any(lo < limits.lower - 1e-9) or np.any(hi > limits.upper + 1e-9):
         raise SprayplanError("the interlock stop would leave the joint position limits; the boom moves too fast "
@@ -206,4 +217,6 @@ def resume(original: JointTrajectory, result: InterlockResult, limits, margin: f
                            np.vstack([held.velocities, v, original.velocities[tail]]),
                            np.vstack([held.accelerations, a, original.accelerations[tail]]),
                            np.r_[held.spray_on, np.zeros(n, bool), original.spray_on[tail]], original.spray,
-                           original.limits)
+                           original.limits,
+                           held.leaned + _shift_leaned(original.leaned, original.time_from_start[k], np.inf,
+                                                       (len(held.positions) + n - k - 1) * original.dt))

@@ -43,6 +43,12 @@ class SprayParams:
             lines beside it give up 40 % of that extra. A Gaussian comb that ends at the arch
             lays only half the layer there; material along the arch edge fills that seam for
             less than running every line past the arch (docs/planner.md has the figures).
+        max_lean_deg: where no pose within max_angle_deg of the normal reaches a line (a wall's
+            foot beside the floor, seen from a rig that stands close), the line may lean up the
+            wall (toward +z of the base frame) up to this far, the smallest of 15, 25, 35, ...
+            deg that reaches; the bay report lists those parts (``leaned``) and the trajectory
+            their time intervals, which the verifier judges against their planned lean. At or
+            below max_angle_deg: such parts are left unsprayed and reported unreachable.
         sample_step: nozzle path spacing for IK [m].
         smoothing: Gaussian smoothing length of pass paths [m] (normals: twice that).
         dt: trajectory sample period [s], at most 0.02.
@@ -66,6 +72,7 @@ class SprayParams:
     embed_arches: bool = True
     embed_speed: float = 0.3
     seam_embed_factor: float = 1.4
+    max_lean_deg: float = 45.0
     sample_step: float = 0.02
     smoothing: float = 0.1
     dt: float = 0.02
@@ -94,6 +101,8 @@ class SprayParams:
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise BadInput(f"spray.{k}", f"must be a number >= 0, got {v!r}")
+        if not (isinstance(self.max_lean_deg, (int, float)) and 0 <= self.max_lean_deg < 80):
+            raise BadInput("spray.max_lean_deg", f"must be in [0, 80), got {self.max_lean_deg!r}")
         if self.min_speed > self.max_speed:
             raise BadInput("spray.min_speed", "must be <= max_speed")
 

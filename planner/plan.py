@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from kinematics.errors import BadInput, SprayplanError, Unreachable
 from kinematics.ik import NozzleIK
@@ -26,8 +27,15 @@ from planner.raster import SprayPass, raster_passes
 from planner.surface import ProfileSurface, fit_surface
 from planner.timing import PassSegment, Segment, pass_segment, ruckig_move, sample_segments
 from planner.trajectory import JointTrajectory
+from planner.verify import pose_geometry, surface_stats
 
 __all__ = ["BayReport", "PlanResult", "area_from_surface", "plan_areas"]
+
+# Embed passes lean into the gap behind the flange by this share of max_angle_deg: half, so
+# that a normal a few degrees off at the arch's edge (perceived points near the steel: 5-6 deg
+# at the 95th percentile on the demo) still keeps the jet within the allowed angle; at 0.8
+# 29-30 % of the demo's embed samples met the true rock over 10 deg (measured).
+_EMBED_LEAN = 0.5
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,8 @@ class BayReport:
             area_m2 is its lost length x the line spacing (one layer's share).
         unreachable_m2: the bay's area left unsprayed (lost line area averaged over layers).
         max_angle_deg: largest spray angle off the normal used [deg].
+        leaned: parts sprayed beyond the allowed angle because nothing closer to the normal
+            reaches them: {"kind", "angle_deg", "area_m2", "x_range", "z_range"}.
         slowed: passes slowed below their speed by joint limits: {"requested", "speed", "kind"}.
         skipped: why reachable runs were skipped (a move across a joint limit or the surface).
         suggestion: where the rig could stand to reach the skipped parts, or "".
@@ -66,6 +76,7 @@ class BayReport:
     slowed: tuple = ()
     skipped: tuple = ()
     suggestion: str = ""
+    leaned: tuple = ()
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -295,6 +306,61 @@ def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, cleara
     return move, nxt
 
 
+def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: float,
+               params: SprayParams) -> list:
+    """Runs of a leaned pass cut where the jet would leave the verifier's band on the area's surface.
+
+    A lean beyond the allowed angle is the last resort for parts nothing else reaches (a
+    wall's foot beside the floor). There the footprint's plane, not the smoothed path, is what
+    the jet meets; a sample whose standoff would be 4.5 cm or more off on it, or whose angle
+    would exceed the lean plus the allowed angle less half a degree, is left out (reported
+    unreachable like the rest of what no pose reaches).
+    """
+    tree, P, Nrm, spacing, full = geo
+    err, ang, status = pose_geometry(O_noz, A, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
+    bad = (status == 0) & ((err > 0.045) | (ang > math.degrees(tilt) + params.max_angle_deg - 0.5))
+    if not bad.any():
+        return runs
+    out = []
+    for s0, s1, Q in runs:
+        k = s0
+        while k < s1:
+            while k < s1 and bad[k]:
+                k += 1
+            j = k
+            while j < s1 and not bad[j]:
+                j += 1
+            if j - k >= 5:
+                out.append((k, j, Q[k - s0:j - s0]))
+            k = j
+    return out
+
+
+def _lean_tilts(params: SprayParams) -> list[float]:
+    """Leans beyond ``max_angle_deg`` to try, smallest first [rad]: 15, 25, ... up to ``max_lean_deg``."""
+    if params.max_lean_deg <= params.max_angle_deg:
+        return []
+    steps = [d for d in np.arange(15.0, params.max_lean_deg + 1e-9, 10.0) if d > params.max_angle_deg]
+    if not steps or steps[-1] < params.max_lean_deg - 1e-9:
+        steps.append(params.max_lean_deg)
+    return [math.radians(float(d)) for d in steps]
+
+
+def _leaned_intervals(segments: Sequence[Segment]) -> tuple[tuple[float, float, float], ...]:
+    """(start, end, lean [deg]) of the spray-on stretches planned beyond the allowed angle."""
+    out: list[list[float]] = []
+    t = 0.0
+    for s in segments:
+        if s.spray_on and s.lean_deg > 0:
+            if out and abs(out[-1][1] - t) < 1e-9:
+                out[-1][1] = t + s.duration
+                out[-1][2] = max(out[-1][2], s.lean_deg)
+            else:
+                out.append([t, t + s.duration, s.lean_deg])
+        t += s.duration
+    return tuple((round(a, 4), round(b, 4), round(c, 2)) for a, b, c in out)
+
+
 def _turn_aims_well(move: Segment, robot: Robot, params: SprayParams, n: int = 9) -> bool:
     """Whether the nozzle keeps its standoff and angle through a turnaround.
 
@@ -435,12 +501,24 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     # Lean at most 90 % of the allowed angle: the verifier measures against its own smoothed normal.
     m_a = math.radians(params.max_angle_deg)
     tilts = [0.0, 0.45 * m_a, 0.9 * m_a]
+    leans = _lean_tilts(params)  # beyond the allowed angle, up the wall, where nothing else reaches
+    surface_cache: list = []
+
+    def lean_surface() -> tuple:
+        """The areas' own surface as the verifier sees it (built when a lean is first tried)."""
+        if not surface_cache:
+            pts = np.concatenate([a.points for a in areas])
+            tree = cKDTree(pts)
+            surface_cache.append((tree, pts, np.concatenate([a.normals for a in areas]),
+                                  *surface_stats(tree, pts, params.sigma_ref)))
+        return surface_cache[0]
     pending = None       # the last line, its end shortened for a turnaround that may follow
     last_turn = 1.0      # duration of the last spray-on turnaround [s] (a first guess)
     line_pitch = params.spacing
     for area, surf, _ax, passes, area_m2 in plans:
         speeds: dict[int, float] = {}
         unreachable = []
+        leaned: list[dict] = []
         limit_skips: list[str] = []
         slowed = []
         max_tilt = 0.0
@@ -466,16 +544,21 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 sp = SprayPass(f.area_id, "line", 0, f.surface if forward else f.surface[::-1].copy(),
                                f.normals if forward else f.normals[::-1].copy(), f.speed, f.s)
             best = None
-            base_tilts = [0.8 * math.radians(params.max_angle_deg)] if sp.kind == "embed" else tilts
+            base_tilts = [_EMBED_LEAN * m_a] if sp.kind == "embed" else tilts + leans
             for tilt in base_tilts:
-                O_noz, A = _nozzle_targets(sp, params.standoff, tilt, mount)
+                # a lean beyond the allowed angle goes up the wall: the nozzle rises off the floor
+                toward = mount if tilt <= m_a else sp.surface + np.array([0.0, 0.0, 1.0])
+                O_noz, A = _nozzle_targets(sp, params.standoff, tilt, toward)
                 runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
+                if tilt > m_a and runs:
+                    runs = _lean_runs(runs, O_noz, A, lean_surface(), tilt, params)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:
                     best = (covered, tilt, O_noz, runs)
                 if covered == len(O_noz):
                     break
             covered, tilt, O_noz, runs = best
+            lean_deg = round(math.degrees(tilt), 3) if tilt > m_a + 1e-9 else 0.0
             mask = np.zeros(len(O_noz), bool)
             if sp.kind == "line" and sp.layer not in speeds:
                 speeds[sp.layer] = float(np.clip(sp.speed, params.min_speed, params.max_speed))
@@ -484,6 +567,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 whole_head, whole_tail = s0 == 0, s1 == len(O_noz)
                 speed = speeds[sp.layer] if sp.kind == "line" else sp.speed
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
+                seg.lean_deg = lean_deg
                 if not whole_tail:  # the run stops at the keep-off distance, at speed: room to brake
                     seg, given_up = _brake_room(seg, lim, clearance, params.keep_off)
                     if given_up:
@@ -510,6 +594,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     turn = _spray_turnaround(lim, pending, seg, area.id, clearance, params.keep_off, robot, params)
                 if turn is not None:
                     moves, seg = [turn[0]], turn[1]
+                    moves[0].lean_deg = max(pending["untrimmed"].lean_deg, seg.lean_deg)
                 else:
                     state = _settle(segments, pending, state)
                 pending = None
@@ -553,6 +638,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 n_pass += 1
                 if sp.kind != "embed":
                     max_tilt = max(max_tilt, tilt)
+            if lean_deg and mask.any():
+                pts = sp.surface[mask]
+                xm = pts @ surf.axis
+                leaned.append({"kind": sp.kind, "angle_deg": round(lean_deg, 1),
+                               "area_m2": round(float(np.count_nonzero((xm >= _ax[0] - params.overrun)
+                                                                       & (xm <= _ax[1] + params.overrun)))
+                                                * params.sample_step * params.spacing, 4),
+                               "x_range": [round(float(xm.min()), 3), round(float(xm.max()), 3)],
+                               "z_range": [round(float(pts[:, 2].min()), 3), round(float(pts[:, 2].max()), 3)]})
             if sp.kind == "embed" and mask.mean() < 0.8:  # most of an embed pass is lost
                 mid = sp.surface[len(sp.surface) // 2]
                 s_mid = float(surf.s_of_point[np.argmin(np.sum((surf.points - mid) ** 2, axis=1))])
@@ -601,7 +695,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         reports.append(BayReport(area.id, round(area_m2, 4), round(lb, 3), round(t_bay, 3),
                                  round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,
                                  n_pass, tuple(unreachable), round(lost, 4), round(math.degrees(max_tilt), 2),
-                                 tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion))
+                                 tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion, tuple(leaned)))
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))
@@ -615,5 +709,5 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                            {"flow_rate_m3_s": params.flow_rate_m3_s, "rebound": params.rebound,
                             "sigma_ref": params.sigma_ref, "standoff": params.standoff,
                             "target_thickness": params.target_thickness},
-                           lim.as_dict())
+                           lim.as_dict(), _leaned_intervals(segments))
     return PlanResult(traj, tuple(reports), tuple(segments))

@@ -23,6 +23,9 @@ class JointTrajectory:
         spray_on: shape (K,), bool.
         spray: spray parameters it was planned for (flow_rate_m3_s, rebound, sigma_ref, standoff).
         limits: joint name -> {"position": [lo, hi], "velocity", "acceleration", "jerk"}.
+        leaned: (start, end, lean_deg) time intervals [s, s, deg] where the planner leans the
+            spray axis beyond the allowed angle because nothing closer to the normal reaches
+            (planner.params ``max_lean_deg``); the verifier judges them against that lean.
 
     """
 
@@ -35,6 +38,7 @@ class JointTrajectory:
     spray_on: np.ndarray
     spray: dict = field(default_factory=dict)
     limits: dict = field(default_factory=dict)
+    leaned: tuple = ()
 
     def __post_init__(self) -> None:
         for name in ("time_from_start", "positions", "velocities", "accelerations", "spray_on"):
@@ -42,6 +46,7 @@ class JointTrajectory:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
+        object.__setattr__(self, "leaned", tuple(tuple(float(v) for v in iv) for iv in self.leaned))
         self.validate()
 
     def validate(self, source: str = "trajectory") -> None:
@@ -61,6 +66,10 @@ class JointTrajectory:
             raise BadInput(source, f"dt must be in (0, 0.02] s, got {self.dt}")
         if np.max(np.abs(np.diff(self.time_from_start) - self.dt)) > 1e-6:
             raise BadInput(source, "time_from_start must be a fixed grid of dt")
+        for iv in self.leaned:
+            if len(iv) != 3 or not all(np.isfinite(iv)) or not 0 <= iv[0] <= iv[1] or not 0 < iv[2] < 90:
+                raise BadInput(source, f"leaned entries must be [start, end, lean_deg] with 0 <= start <= end "
+                                       f"and 0 < lean_deg < 90, got {list(iv)}")
 
     @property
     def duration(self) -> float:
@@ -82,7 +91,7 @@ class JointTrajectory:
                for t, p, v_, a, s in zip(self.time_from_start, self.positions, self.velocities,
                                          self.accelerations, self.spray_on, strict=True)]
         return {"joint_names": list(self.joint_names), "dt": self.dt, "points": pts,
-                "spray": self.spray, "limits": self.limits}
+                "spray": self.spray, "limits": self.limits, "leaned": [list(iv) for iv in self.leaned]}
 
     @classmethod
     def from_json(cls, obj: object, source: str = "trajectory.json") -> JointTrajectory:
@@ -92,7 +101,8 @@ class JointTrajectory:
             traj = cls(tuple(obj["joint_names"]), float(obj["dt"]),
                        [p["time_from_start"] for p in pts], [p["positions"] for p in pts],
                        [p["velocities"] for p in pts], [p["accelerations"] for p in pts],
-                       [p["spray_on"] for p in pts], obj.get("spray", {}), obj.get("limits", {}))
+                       [p["spray_on"] for p in pts], obj.get("spray", {}), obj.get("limits", {}),
+                       tuple(tuple(iv) for iv in obj.get("leaned", [])))
         except (KeyError, TypeError, ValueError) as e:
             raise BadInput(source, f"not a trajectory file: {type(e).__name__}: {e}") from e
         except BadInput as e:

@@ -18,7 +18,7 @@ from kinematics.robot import Robot
 from planner.clearance import Clearance
 from planner.trajectory import JointTrajectory
 
-__all__ = ["VerifyReport", "verify"]
+__all__ = ["VerifyReport", "pose_geometry", "surface_stats", "verify"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,10 @@ class VerifyReport:
         off_edge: spray-on samples aimed just past the surface's edge (within a footprint,
             2 sigma_ref: a seam overlap, below a foot), where there is no surface to judge the
             geometry against; not a violation. Farther out a sample counts as "no_surface".
+        leaned: spray-on samples checked inside the trajectory's ``leaned`` intervals (the
+            planner leaned there because nothing closer to the normal reaches): their angle is
+            judged against the planned lean plus ``max_angle_deg``; ``worst["angle"]`` is that of
+            the other samples, ``worst["angle_leaned"]`` theirs.
 
     """
 
@@ -43,6 +47,7 @@ class VerifyReport:
     violations: dict = field(default_factory=dict)
     worst: dict = field(default_factory=dict)
     off_edge: int = 0
+    leaned: int = 0
 
     def summary(self) -> str:
         """One line per check."""
@@ -53,6 +58,8 @@ class VerifyReport:
         if self.violations.get("no_surface") or self.off_edge:
             lines.append(f"  no surface    {self.violations.get('no_surface', 0)} samples; "
                          f"{self.off_edge} just past the surface's edge (not judged)")
+        if self.leaned:
+            lines.append(f"  leaned        {self.leaned} samples in planned leans (judged against their lean)")
         return "\n".join(lines)
 
 
@@ -118,6 +125,7 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
     spray_idx = np.flatnonzero(traj.spray_on)[::max(int(geometry_stride), 1)]
     checked = 0
     off_edge = 0
+    leaned_n = 0
     if robot is not None and surface_points is not None and len(spray_idx):
         P = np.asarray(surface_points, float)
         if P.ndim != 2 or P.shape[1] != 3 or len(P) < 10:
@@ -132,23 +140,26 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
             Nrm = np.asarray(surface_normals, float)
         so = float(standoff if standoff is not None else traj.spray.get("standoff", 1.5))
         sigma = float(traj.spray.get("sigma_ref", 0.15))
-        probe = P[:: max(len(P) // 500, 1)]
-        spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
-        # points a footprint holds inside the surface (half of it at an edge)
-        full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
-        so_err_l, ang_l, no_hit, off_edge = [], [], 0, 0
+        spacing, full = surface_stats(tree, P, sigma)  # full: points a footprint holds inside the surface
+        so_err_l, ang_l, judged_l, no_hit, off_edge = [], [], [], 0, 0
         for c0 in range(0, len(spray_idx), 4000):  # in chunks: bounded memory on long jobs
-            so_err, ang, miss, edge = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so, sigma,
-                                                spacing, full)
+            so_err, ang, miss, edge, judged = _geometry(robot, q, spray_idx[c0:c0 + 4000], tree, P, Nrm, so,
+                                                        sigma, spacing, full)
             so_err_l.append(so_err)
             ang_l.append(ang)
+            judged_l.append(spray_idx[c0:c0 + 4000][judged])
             no_hit += miss
             off_edge += edge
         so_err_a, ang_a = np.concatenate(so_err_l), np.concatenate(ang_l)
+        lean = _planned_lean(traj, np.concatenate(judged_l))
         worst["standoff"] = float(so_err_a.max()) if len(so_err_a) else 0.0
         viol["standoff"] = int(np.count_nonzero(so_err_a > standoff_tol))
-        worst["angle"] = float(ang_a.max()) if len(ang_a) else 0.0
-        viol["angle"] = int(np.count_nonzero(ang_a > max_angle_deg + 1e-6))
+        plain = lean == 0
+        worst["angle"] = float(ang_a[plain].max()) if plain.any() else 0.0
+        if not plain.all():
+            worst["angle_leaned"] = float(ang_a[~plain].max())
+        leaned_n = int(np.count_nonzero(~plain))
+        viol["angle"] = int(np.count_nonzero(ang_a > max_angle_deg + lean + 1e-6))
         viol["no_surface"] = int(no_hit)
         checked = int(len(so_err_a))
         # Keep-off: nozzle and the moving links' collision shapes, every clearance_every seconds.
@@ -158,18 +169,35 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         worst["keep_off"] = float(clear.min())
         viol["keep_off"] = int(np.count_nonzero(clear < keep_off))
     ok = all(v == 0 for v in viol.values())
-    return VerifyReport(ok, len(q), checked, viol, worst, off_edge)
+    return VerifyReport(ok, len(q), checked, viol, worst, off_edge, leaned_n)
 
 
-def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
-              so: float, sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Standoff errors [m] and angles [deg] of the spray samples ``idx``.
+def _planned_lean(traj: JointTrajectory, idx: np.ndarray) -> np.ndarray:
+    """The planned lean [deg] at samples ``idx`` (0 outside the trajectory's ``leaned`` intervals)."""
+    lean = np.zeros(len(idx))
+    t = idx * traj.dt
+    for a, b, deg in traj.leaned:
+        m = (t >= a - 0.5 * traj.dt) & (t <= b + 0.5 * traj.dt)
+        lean[m] = np.maximum(lean[m], deg)
+    return lean
 
-    Also returns how many met no surface and how many aimed at or just past its edge (a
-    footprint less than half on the surface, whose plane the edge's few points do not give).
+
+def surface_stats(tree: cKDTree, P: np.ndarray, sigma: float) -> tuple[float, float]:
+    """(point spacing [m], points a footprint holds inside the surface) of a surface cloud."""
+    probe = P[:: max(len(P) // 500, 1)]
+    spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+    full = float(np.median([len(b) for b in tree.query_ball_point(probe, 2 * sigma)]))
+    return spacing, full
+
+
+def pose_geometry(o: np.ndarray, a: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray, so: float,
+                  sigma: float, spacing: float, full: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Standoff error [m], angle [deg] and status of nozzle poses (origins ``o``, axes ``a``).
+
+    Status 0: judged; 1: aimed at or just past the surface's edge (a footprint less than half
+    on the surface, whose plane the edge's few points do not give, or a miss within a
+    footprint of it): not judged; 2: meets no surface. Error and angle are NaN where not judged.
     """
-    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
-    o, a = Ts[:, :3, 3], Ts[:, :3, 2]
     # The hit: of the surface points near the expected hit, the one nearest the axis.
     kq = min(32, len(P))
     _, nn = tree.query(o + so * a, k=kq)
@@ -203,6 +231,23 @@ def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np
     facing = np.sign(np.einsum("nj,nj->n", n_mean, -a_ok))
     n_mean = n_mean * facing[:, None]
     cosang = np.clip(np.einsum("nj,nj->n", n_mean, -a_ok), -1, 1)
+    err = np.full(len(o), np.nan)
+    ang = np.full(len(o), np.nan)
+    ang[judged] = np.degrees(np.arccos(cosang))
     dist_plane = np.einsum("nj,nj->n", n_mean, o_ok - m_mean)  # nozzle height over the plane
-    return (np.abs(dist_plane / np.maximum(cosang, 1e-6) - so), np.degrees(np.arccos(cosang)),
-            int(np.count_nonzero(status == 2)), int(np.count_nonzero(status == 1)))
+    err[judged] = np.abs(dist_plane / np.maximum(cosang, 1e-6) - so)
+    return err, ang, status
+
+
+def _geometry(robot: Robot, q: np.ndarray, idx: np.ndarray, tree: cKDTree, P: np.ndarray, Nrm: np.ndarray,
+              so: float, sigma: float, spacing: float, full: float
+              ) -> tuple[np.ndarray, np.ndarray, int, int, np.ndarray]:
+    """Standoff errors [m] and angles [deg] of the spray samples ``idx`` that meet the surface.
+
+    Also returns how many met no surface, how many aimed at or just past its edge
+    (``pose_geometry``), and the positions in ``idx`` of the judged samples.
+    """
+    Ts = np.array([robot.T_base_frame(q[k]) for k in idx])
+    err, ang, status = pose_geometry(Ts[:, :3, 3], Ts[:, :3, 2], tree, P, Nrm, so, sigma, spacing, full)
+    ok = np.flatnonzero(status == 0)
+    return err[ok], ang[ok], int(np.count_nonzero(status == 2)), int(np.count_nonzero(status == 1)), ok

@@ -250,7 +250,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                    "limits_ok": all(rep.violations.get(k, 0) == 0 for k in
                                     ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off")),
                    "geometry_violation_share": {k: round(rep.violations.get(k, 0) / max(rep.spray_samples, 1), 4)
-                                                for k in ("standoff", "angle")}},
+                                                for k in ("standoff", "angle")},
+                   "leaned_share": round(rep.leaned / max(rep.spray_samples, 1), 4)},
         "coverage": cov_json,
         "closed_loop": loop,
         "spray": params.as_dict(),

@@ -115,3 +115,20 @@ def test_stops_use_state_to_state_ruckig_only():
     # the stop brakes through the shared Ruckig call's velocity interface
     assert "ruckig_trajectory(limits, state, None" in inspect.getsource(il)
     assert "ControlInterface.Velocity" in inspect.getsource(rm)
+
+
+def test_planned_leans_follow_the_cut_and_the_resume(boom, sweep):
+    from planner.interlock import apply_interlock, resume
+    from planner.trajectory import JointTrajectory
+
+    T = sweep.duration
+    leaned = ((0.0, 0.2 * T, 15.0), (0.8 * T, T, 25.0))
+    traj = JointTrajectory(sweep.joint_names, sweep.dt, sweep.time_from_start, sweep.positions, sweep.velocities,
+                           sweep.accelerations, sweep.spray_on, leaned=leaned)
+    res = apply_interlock(traj, boom, _person())
+    t_cut = res.trajectory.time_from_start[res.cut_index]
+    assert all(b <= t_cut + 1e-9 for _, b, _ in res.trajectory.leaned)  # nothing after the cut
+    back = resume(traj, res, boom.limits)
+    shift = back.duration - T  # the stop, the hold and the way back
+    late = [iv for iv in back.leaned if iv[2] == 25.0]
+    assert late and late[-1][1] == pytest.approx(T + shift)

@@ -130,7 +130,7 @@ def test_trajectory_json_round_trip(planned):
     from planner import JointTrajectory
 
     obj = planned.trajectory.to_json()
-    assert set(obj) == {"joint_names", "dt", "points", "spray", "limits"}
+    assert set(obj) == {"joint_names", "dt", "points", "spray", "limits", "leaned"}
     assert set(obj["points"][0]) == {"time_from_start", "positions", "velocities", "accelerations", "spray_on"}
     assert set(obj["spray"]) >= {"flow_rate_m3_s", "rebound", "sigma_ref", "standoff"}
     back = JointTrajectory.from_json(obj)
@@ -283,3 +283,52 @@ def test_a_move_from_speed_is_checked_against_the_limits_it_really_reaches(boom)
     start, target = (tuple(np.array(v) for v in s) for s in (start, target))
     with pytest.raises(SprayplanError, match="position limits"):  # the planner then takes another way
         ruckig_move(boom.limits, start, target)
+
+
+def test_feet_out_of_reach_lean_up_the_wall_and_the_verifier_judges_the_lean(boom, bay, planned):
+    from planner import JointTrajectory
+
+    rep_bay = planned.bays[0]
+    # the lowest lines (the nozzle would be on the floor) lean 15 deg up the wall, reported
+    assert rep_bay.leaned and all(e["z_range"][1] < 0.3 and e["angle_deg"] > 10 for e in rep_bay.leaned)
+    assert rep_bay.max_angle_deg == max(e["angle_deg"] for e in rep_bay.leaned)
+    traj = planned.trajectory
+    assert traj.leaned and all(a < b and 10 < d <= 45 for a, b, d in traj.leaned)
+    obj = traj.to_json()
+    assert JointTrajectory.from_json(obj).leaned == traj.leaned
+    rep = verify(traj, boom, bay.points, bay.normals, geometry_stride=3)
+    assert rep.leaned > 0 and rep.violations["angle"] == 0 and rep.worst["angle"] <= 10.0
+    assert 10.0 < rep.worst["angle_leaned"] <= 25.0
+    # the same samples without the intervals: the verifier counts those leans as violations
+    bare = JointTrajectory(traj.joint_names, traj.dt, traj.time_from_start, traj.positions, traj.velocities,
+                           traj.accelerations, traj.spray_on, traj.spray, traj.limits)
+    assert verify(bare, boom, bay.points, bay.normals, geometry_stride=3).violations["angle"] > 0
+    # with no lean allowed those feet are left unsprayed and reported unreachable
+    strict = plan_areas([bay], boom, SprayParams(max_lean_deg=0.0))
+    assert not strict.trajectory.leaned and not strict.bays[0].leaned
+    assert strict.bays[0].unreachable_m2 > planned.bays[0].unreachable_m2 + 0.1
+
+
+def test_bad_leaned_intervals_and_lean_limits_are_refused(planned):
+    from planner import JointTrajectory
+
+    obj = planned.trajectory.to_json()
+    obj["leaned"] = [[5.0, 2.0, 15.0]]
+    with pytest.raises(BadInput, match="leaned"):
+        JointTrajectory.from_json(obj)
+    with pytest.raises(BadInput, match="max_lean_deg"):
+        SprayParams(max_lean_deg=85.0)
+
+
+def test_pass_smoothing_keeps_a_curved_pass_on_its_curve_to_the_end():
+    from planner.raster import _smooth
+
+    # a quarter circle of radius 4.5 m sampled every 2 cm, smoothed over 15 cm: the ends stay
+    # on the circle (padding with the end value bent the last 10 cm off it by 1-4 cm)
+    a = np.linspace(0.0, np.pi / 2, int(4.5 * np.pi / 2 / 0.02))
+    P = np.c_[np.zeros_like(a), 4.5 * np.sin(a), 4.5 * np.cos(a)]
+    N = -P / 4.5
+    Ps, Ns = _smooth(P, N, 0.02, 0.15)
+    r = np.linalg.norm(Ps[:, 1:], axis=1)
+    assert np.allclose(Ps[[0, -1]], P[[0, -1]])
+    assert np.max(np.abs(r - 4.5)) < 0.003  # inside: sigma^2 / 2R = 2.5 mm, as any Gaussian smoothing

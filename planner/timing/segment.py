@@ -12,6 +12,9 @@ __all__ = ["Segment", "sample_segments"]
 class Segment:
     """Base class: ``duration`` [s], ``spray_on``, ``area_id`` and ``evaluate(t)``.
 
+    ``lean_deg``: the planned lean of the spray axis off the surface normal [deg] where the
+    planner had to lean beyond the allowed angle (0 elsewhere).
+
     ``evaluate`` takes local times, shape (K,), in [0, duration] and returns positions,
     velocities and accelerations, each shape (K, nq), in joint units (rad or m, per s, per s^2).
     """
@@ -20,6 +23,7 @@ class Segment:
     spray_on: bool
     area_id: int
     kind: str
+    lean_deg: float = 0.0
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities, accelerations at local times ``t``."""

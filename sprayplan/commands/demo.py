@@ -43,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     geo = v["geometry_violation_share"]
     print(f"efficiency {cov['efficiency']:.3f}; joint limits and keep-off {'OK' if v['limits_ok'] else 'VIOLATED'}; "
           f"against the true rock {geo['standoff']:.1%} of spray samples off the standoff band, "
-          f"{geo['angle']:.1%} over the angle limit")
+          f"{geo['angle']:.1%} over the angle limit; {v.get('leaned_share', 0):.1%} more in planned leans "
+          "where the boom cannot be perpendicular (judged against their lean)")
     print(f"stage times [s]: {m['stages_s']}")
     print(f"report: {Path(args.out) / 'report.html'}")
     return 0 if v["limits_ok"] else 1

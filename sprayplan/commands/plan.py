@@ -20,7 +20,7 @@ SPRAY_FLAGS = {  # flag -> SprayParams key
     "--spacing-factor": "spacing_factor", "--dt": "dt",
     "--overrun": "overrun", "--foot-overrun-factor": "foot_overrun_factor",
     "--seam-overlap-factor": "seam_overlap_factor", "--seam-embed-factor": "seam_embed_factor",
-    "--embed-speed": "embed_speed", "--keep-off": "keep_off",
+    "--embed-speed": "embed_speed", "--keep-off": "keep_off", "--max-lean-deg": "max_lean_deg",
 }
 SPRAY_SWITCHES = {  # flag -> SprayParams key of an on/off switch
     "--spray-turnarounds": "spray_turnarounds", "--embed-arches": "embed_arches",
@@ -41,7 +41,9 @@ def add_spray_args(p: argparse.ArgumentParser) -> None:
              "seam_overlap_factor": "how far lines run past an arch that ends the job, / sigma_ref (0)",
              "seam_embed_factor": "extra an arch that ends the job gets from its embed pass (1.4)",
              "embed_speed": "nozzle speed of the arch-embedding passes [m/s] (0.3)",
-             "keep_off": "least distance of nozzle and boom from the surface [m] (0.3)"}
+             "keep_off": "least distance of nozzle and boom from the surface [m] (0.3)",
+             "max_lean_deg": "where nothing within --max-angle-deg reaches a line (a wall's foot), lean up the "
+                             "wall up to this far, reported; <= --max-angle-deg: leave it unsprayed [deg] (45)"}
     for flag, key in SPRAY_FLAGS.items():
         g.add_argument(flag, dest=key, type=float, default=None, help=helps[key])
     switch_helps = {"spray_turnarounds": "spray through the turnarounds above the arches (on)",
