@@ -42,7 +42,8 @@ of its voxels):
    rock): the bay's rock over the whole profile the rings cover, foot to foot. The floor (rock
    normal facing ``up``) is dropped (slivers of flange and web are not between the planes); the
    seed's Euclidean clustering (d_th) runs on the bay's coarse rock voxels. Normals: the rock
-   reference's.
+   reference's, except beside the floor: there the wall's cells are fitted again on their
+   nearest cells that are not floor (``_without_floor``; the floor tilted them 25-40 deg up).
 """
 
 from __future__ import annotations
