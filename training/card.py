@@ -13,8 +13,8 @@ from pathlib import Path
 
 __all__ = ["card_text", "main"]
 
-COMMAND = ("make train   # = .venv/bin/python -m training.train (defaults: --train-sets 3 --epochs 26 "
-           "--lr 0.002 --anchors 5 --finetune 6 --ratio 0.9 --prunings 2 --seed 0 --threads 2)")
+COMMAND = ("make train   # = .venv/bin/python -m training.train (defaults: --train-sets 3 --epochs 40 "
+           "--lr 0.002 --anchors 5 --finetune 6 --ratio 0.9 --prunings 2 --seed 1 --threads 2)")
 
 
 def card_text(m: dict) -> str:

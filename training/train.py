@@ -176,7 +176,7 @@ def main(argv=None) -> int:
     ap.add_argument("--from", dest="source", type=Path, default=None,
                     help="train on this VOC XML / YOLO TXT folder instead of the simulator set")
     ap.add_argument("--init", type=Path, default=None, help="start from these weights (.pt) to fine-tune")
-    ap.add_argument("--epochs", type=int, default=26)
+    ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--anchors", type=int, default=5, help="B: anchors fitted to the training boxes (k-means)")
     ap.add_argument("--lr", type=float, default=2e-3, help="peak learning rate of the full model's stage")
     ap.add_argument("--train-sets", type=int, default=len(TRAIN_SETS),
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     ap.add_argument("--prunings", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2, help="render processes")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     run = args.data / "runs" / args.name
