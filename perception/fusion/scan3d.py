@@ -246,8 +246,8 @@ def _without_floor(C: np.ndarray, NC: np.ndarray, floor: np.ndarray, idx: np.nda
     At a wall's foot the ``k`` nearest coarse cells take in the floor, which tilts the wall's
     normal up by 30-60 deg (measured on the demo's bays): the nozzle would then aim at the
     foot from above and meet the wall at that angle. Those cells are fitted again on their
-    nearest cells that are not floor; everything else keeps its normal. ``idx``: the (N, k)
-    neighbours of the first fit.
+    neighbours of the first fit (``idx``, (N, k)) that are not floor (at least 3); everything
+    else keeps its normal.
     """
     k = idx.shape[1]
     if not floor.any() or (~floor).sum() < max(k, 3):
@@ -255,15 +255,16 @@ def _without_floor(C: np.ndarray, NC: np.ndarray, floor: np.ndarray, idx: np.nda
     touched = np.flatnonzero(~floor & floor[idx].any(axis=1))
     if not len(touched):
         return NC
-    wall = np.flatnonzero(~floor)
-    from scipy.spatial import cKDTree
-
-    _, nn = cKDTree(C[wall]).query(C[touched], k=min(k, len(wall)))
-    nb = C[wall[nn.reshape(len(touched), -1)]]
-    n = least_eigvec(scatter_matrices(nb - nb.mean(axis=1, keepdims=True)))
+    # the first fit's neighbours less the floor's (no second tree: this runs in every capture)
+    nb = C[idx[touched]]
+    w = (~floor[idx[touched]]).astype(float)[..., None]
+    enough = w[:, :, 0].sum(axis=1) >= 3
+    mu = (w * nb).sum(axis=1) / np.maximum(w.sum(axis=1), 1.0)
+    d = (nb - mu[:, None, :]) * np.sqrt(w)
+    n = least_eigvec(scatter_matrices(d))
     n[np.einsum("ij,ij->i", NC[touched], n) < 0] *= -1  # the side the first fit faced
     out = NC.copy()
-    out[touched] = n
+    out[touched[enough]] = n[enough]
     return out
 
 
