@@ -144,11 +144,12 @@ class ProfileSurface:
         median of sparse points would bring. Beyond the area's x range the nearest data is
         extended; beyond its s range the profile continues along its end tangent. The normal
         is the mean of the area's normals within ``normal_radius`` [m] (default ``radius``) of
-        the sample in 3-D (the footprint), its inliers only.
+        the sample in 3-D (the footprint), its inliers only; where fewer than 3 lie there, the
+        profile's normal (gaps in the data are bridged along the profile's tangents).
         """
         x = np.asarray(x, float)
         s = np.asarray(s, float)
-        P, _ = self._points_at(x, s, radius)
+        P, N_prof = self._points_at(x, s, radius)
         tree3 = self.__dict__.get("_kd3")
         ok = self.inliers
         pts, nrms = self.points[ok], self.normals[ok]
@@ -158,15 +159,16 @@ class ProfileSurface:
         # Normals: the mean over a footprint-sized ball in 3-D around each sample (the surface
         # the jet meets), so that folds of the (x, s) map on rough rock do not mix far points.
         balls = tree3.query_ball_point(P, normal_radius if normal_radius else radius)
-        few = np.flatnonzero(np.fromiter((len(b) < 3 for b in balls), bool, len(balls)))
-        if len(few):
-            near = tree3.query(P[few], k=min(8, len(pts)))[1].reshape(len(few), -1)
-            for i, row in zip(few, near, strict=True):
-                balls[i] = list(np.atleast_1d(row))
+        few = np.fromiter((len(b) < 3 for b in balls), bool, len(balls))
+        for i in np.flatnonzero(few):
+            balls[i] = [0]  # placeholder: these take the profile's normal below
         lens = np.fromiter((len(b) for b in balls), int, len(balls))
         members = np.concatenate(balls).astype(int)
         starts = np.r_[0, np.cumsum(lens)[:-1]]
         N = np.add.reduceat(nrms[members], starts, axis=0)
+        # Where the footprint holds (almost) no data (a far crown seen at grazing angles) the
+        # fitted profile's normal there, not that of the nearest points, which may lie a metre away.
+        N[few] = N_prof[few]
         N /= np.linalg.norm(N, axis=1, keepdims=True)
         return P, N
 
@@ -246,6 +248,7 @@ def fit_surface(points: np.ndarray, normals: np.ndarray, arch_planes: np.ndarray
     tmid = np.array(tmid)
     if len(med) < 2:
         raise BadInput("area", "the points do not form a profile (too few distinct slices)")
+    med, tmid = _bridge_gaps(med, tmid, bin_width)
     med = uniform_filter1d(med, size=min(5, len(med)), axis=0, mode="nearest")
     seg = np.linalg.norm(np.diff(med, axis=0), axis=1)
     s_nodes = np.r_[0.0, np.cumsum(seg)]
@@ -262,6 +265,39 @@ def fit_surface(points: np.ndarray, normals: np.ndarray, arch_planes: np.ndarray
     _, _, keep = _cut_corners(s_nodes, med)
     return ProfileSurface(axis, u, w, s_pts, P @ axis, (0.0, float(s_pts.max())),
                           float(np.clip(s_apex, 0.0, s_pts.max())), P, N, s_nodes[keep], med[keep])
+
+
+def _bridge_gaps(med: np.ndarray, tmid: np.ndarray, bin_width: float,
+                 min_gap_bins: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """Profile nodes across gaps in the data, along a curve that keeps the tangents at both sides.
+
+    Where the scan saw little (the crown of a far bay, seen at grazing angles), slices with
+    fewer than 3 points are missing and the profile would cross the gap on its chord: 2.8 cm
+    inside a 4.5 m crown over 1 m, 11 cm over 2 m, and every sample there that much off the
+    standoff. A cubic Hermite curve with the tangents of the slices beside the gap (a circular
+    arc to within a millimetre over such gaps) is put in its place, a node per ``bin_width``.
+    """
+    gaps = np.flatnonzero(np.diff(tmid) > min_gap_bins * bin_width)
+    if not len(gaps) or len(med) < 4:
+        return med, tmid
+    out_m, out_t, last = [], [], 0
+    for k in gaps:
+        p0, p1 = med[k], med[k + 1]
+        t0 = p0 - med[max(k - 2, 0)] if k >= 1 else p1 - p0
+        t1 = med[min(k + 3, len(med) - 1)] - p1 if k + 2 < len(med) else p1 - p0
+        L = float(np.linalg.norm(p1 - p0))
+        t0 = t0 / max(np.linalg.norm(t0), 1e-12) * L
+        t1 = t1 / max(np.linalg.norm(t1), 1e-12) * L
+        n = int(np.floor((tmid[k + 1] - tmid[k]) / bin_width))
+        tau = np.arange(1, n) / n
+        h00, h10 = 2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau
+        h01, h11 = -2 * tau**3 + 3 * tau**2, tau**3 - tau**2
+        out_m += [med[last:k + 1], h00[:, None] * p0 + h10[:, None] * t0 + h01[:, None] * p1 + h11[:, None] * t1]
+        out_t += [tmid[last:k + 1], tmid[k] + tau * (tmid[k + 1] - tmid[k])]
+        last = k + 1
+    out_m.append(med[last:])
+    out_t.append(tmid[last:])
+    return np.concatenate(out_m), np.concatenate(out_t)
 
 
 def _cut_corners(s_nodes: np.ndarray, med: np.ndarray, reach: float = 0.4,

@@ -332,3 +332,22 @@ def test_pass_smoothing_keeps_a_curved_pass_on_its_curve_to_the_end():
     r = np.linalg.norm(Ps[:, 1:], axis=1)
     assert np.allclose(Ps[[0, -1]], P[[0, -1]])
     assert np.max(np.abs(r - 4.5)) < 0.003  # inside: sigma^2 / 2R = 2.5 mm, as any Gaussian smoothing
+
+
+def test_a_gap_in_the_crown_data_is_bridged_along_the_arch():
+    # A 4.5 m crown with no points over 1.6 m of it (a far bay's crown at grazing angles): the
+    # profile crossed such a gap on its chord, 6.8 cm inside the rock at its middle, and took
+    # its normals from points a metre away. Both now follow the arch.
+    rng = np.random.default_rng(3)
+    ang = rng.uniform(np.radians(30), np.radians(150), 6000)
+    ang = ang[np.abs(ang - np.pi / 2) > np.radians(10)]
+    x = rng.uniform(0.0, 1.0, len(ang))
+    P = np.c_[x, 4.5 * np.cos(ang), 4.5 * np.sin(ang)]
+    N = -np.c_[np.zeros_like(x), np.cos(ang), np.sin(ang)]
+    surf = fit_surface(P, N, np.array([[1.0, 0, 0, 0.0], [1.0, 0, 0, -1.0]]))
+    s = np.linspace(surf.s_apex - 0.8, surf.s_apex + 0.8, 17)
+    Ps, Ns = surf.sample(np.full(len(s), 0.5), s, 0.15, 0.3)
+    r = np.hypot(Ps[:, 1], Ps[:, 2])
+    assert np.max(np.abs(r - 4.5)) < 0.01
+    radial = -Ps[:, 1:] / r[:, None]
+    assert np.degrees(np.arccos(np.clip(np.sum(Ns[:, 1:] * radial, axis=1), -1, 1))).max() < 3.0
