@@ -566,6 +566,10 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 mask[s0:s1] = True
                 whole_head, whole_tail = s0 == 0, s1 == len(O_noz)
                 speed = speeds[sp.layer] if sp.kind == "line" else sp.speed
+                if lean_deg:
+                    # an oblique jet spreads its material over 1 / cos of the area: slower by cos
+                    # to lay the layer (within the allowed angle the loss stays under 1.5 %)
+                    speed *= math.cos(math.radians(lean_deg))
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
                 seg.lean_deg = lean_deg
                 if not whole_tail:  # the run stops at the keep-off distance, at speed: room to brake

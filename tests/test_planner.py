@@ -100,8 +100,12 @@ def test_pass_speed_builds_the_layer(boom, bay, planned):
     layer1 = [s for s in segs if s.kind == "line" and s.layer == 1]
     # the comb of lines is stretched a little to end foot_overrun past both feet
     v_expected = (1 - p.rebound) * p.flow_rate_m3_s / (p.layer_thickness * p.spacing)
-    assert all(s.speed == pytest.approx(layer1[0].speed, rel=1e-9) for s in layer1)
-    assert layer1[0].speed == pytest.approx(v_expected, rel=0.02)
+    plain = [s for s in layer1 if not s.lean_deg]
+    assert all(s.speed == pytest.approx(plain[0].speed, rel=1e-9) for s in plain)
+    assert plain[0].speed == pytest.approx(v_expected, rel=0.02)
+    # a line leaned beyond the allowed angle (a foot) runs slower by cos: its jet lays the same
+    assert all(s.speed == pytest.approx(plain[0].speed * math.cos(math.radians(s.lean_deg)), rel=1e-9)
+               for s in segs if s.kind == "line" and s.lean_deg)
     assert p.min_speed <= v_expected <= p.max_speed
     # Total spray-on time (turnarounds included: they spray over the arch) deposits the target
     # over what the lines cover: the bay's lining (arch centre to arch centre), the seam overlap
