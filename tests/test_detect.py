@@ -12,7 +12,7 @@ from sprayplan.cli import main
 from tests.conftest import SHARED
 
 REAL = SHARED / "data/real/bjsubway_natm_tunnel/tunnel.png"
-MAP_FLOOR = 0.9  # measured 0.972 on these 18 images (the previous model: 0.922); a broken model gives ~0
+MAP_FLOOR = 0.9  # measured 0.971 on these 18 images (earlier models: 0.972, 0.922); a broken model gives ~0
 
 
 @pytest.fixture(scope="module")
