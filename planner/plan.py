@@ -222,22 +222,13 @@ def _keep_off_runs(runs: list, clearance: Clearance, keep_off: float, margin: fl
         c_all = np.interp(np.arange(len(Q)), idx, c)
         ok = np.interp(np.arange(len(Q)), idx, (c >= keep_off).astype(float)) > 0.999
         roomy = c_all >= keep_off + margin
-        k = 0
-        while k < len(Q):
-            if not ok[k]:
-                k += 1
-                continue
-            j = k
-            while j < len(Q) and ok[j]:
-                j += 1
-            k1, j1 = k, j
+        for k1, j1 in _spans(ok):
             while k1 < j1 and not roomy[k1]:
                 k1 += 1
             while j1 > k1 and not roomy[j1 - 1]:
                 j1 -= 1
             if j1 - k1 >= 5:
                 out.append((s0 + k1, s0 + j1, Q[k1:j1]))
-            k = j
     return out
 
 
@@ -321,19 +312,13 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     bad = (status == 0) & ((err > 0.045) | (ang > math.degrees(tilt) + params.max_angle_deg - 0.5))
     if not bad.any():
         return runs
-    out = []
-    for s0, s1, Q in runs:
-        k = s0
-        while k < s1:
-            while k < s1 and bad[k]:
-                k += 1
-            j = k
-            while j < s1 and not bad[j]:
-                j += 1
-            if j - k >= 5:
-                out.append((k, j, Q[k - s0:j - s0]))
-            k = j
-    return out
+    return [(s0 + k, s0 + j, Q[k:j]) for s0, s1, Q in runs for k, j in _spans(~bad[s0:s1]) if j - k >= 5]
+
+
+def _spans(ok: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end exclusive) of each run of True in ``ok``."""
+    d = np.diff(np.r_[0, np.asarray(ok, dtype=np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
 def _lean_tilts(params: SprayParams) -> list[float]:
