@@ -52,8 +52,8 @@ def test_mine_section_with_two_arch_planes(boom):
     # Raw, unsprayed rock is rougher than the footprint: the nozzle path follows the smoothed
     # surface, and some spray samples meet the rock off the standoff band or at a steep facet,
     # most of them on the rough lower walls that the boom reaches only close to the rock, some
-    # of those in planned leans up the wall (measured: 9.7 % off the band, 14.1 % over 10 deg
-    # or over a planned lean + 10 deg, 0.73 of 12.7 m^2 unreachable).
+    # of those in planned leans up the wall (measured: 9.2 % off the band, 14.1 % over 10 deg
+    # or over a planned lean + 10 deg, 0.72 of 12.7 m^2 unreachable).
     assert rep.violations["standoff"] <= 0.13 * rep.spray_samples, rep.summary()
     assert rep.violations["angle"] <= 0.17 * rep.spray_samples, rep.summary()
     assert rep.spray_samples > 500
