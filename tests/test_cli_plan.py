@@ -58,5 +58,7 @@ def test_plan_bad_input(tmp_path):
     assert r.returncode == 2 and "dt" in r.stderr
     r = sprayplan("plan", bad, "--out", tmp_path / "t.json", "--seam-embed-factor", "-1")
     assert r.returncode == 2 and "seam_embed_factor" in r.stderr
+    r = sprayplan("plan", bad, "--out", tmp_path / "t.json", "--max-lean-deg", "85")
+    assert r.returncode == 2 and "max_lean_deg" in r.stderr
     r = sprayplan("verify", bad)
     assert r.returncode == 2 and "trajectory" in r.stderr
