@@ -93,3 +93,35 @@ def test_thickness_cli_bad_input_exit_2(tmp_path):
                         "--after", str(tmp_path / "b.pcd"), "--out", str(tmp_path / "t.ply")],
                        capture_output=True, text=True, cwd=REPO)
     assert r.returncode == 2 and "b.pcd" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_simulated_rock_layer_reads_its_thickness(boom):
+    """A 10 cm layer built along the lining's normal on the simulator's rough rock.
+
+    Rock asperities tilt a 20-point plane 15-20 deg off the lining: measured along that tilted
+    normal the layer read cos(tilt) thin, and two re-centrings of the after patch left it short
+    too. The earlier measurement read this layer 2.0 mm thin with a 13.6 mm median error and
+    left 42 % of the points unmeasured (on the demo's perceived bays: 4.5 mm thin).
+    """
+    from sim import SimWorld, load_scene
+    from sim.materials import Material
+
+    w = SimWorld(load_scene(REPO / "sim/scenes/frontal.yaml"), robot=boom)
+    after_w = w.with_tunnel(w.tunnel.sprayed(np.full(w.tunnel.rock_shape, 0.10)))
+    b_pts, a_pts = [], []
+    for cid, q in enumerate(w.scan_joints()[:2]):
+        b, a = w.scan(q, cid), after_w.scan(q, cid)
+        b_pts.append(b.points_world()[b.material == Material.ROCK])
+        a_pts.append(a.points_world())
+    before = np.concatenate(b_pts)
+    # mid-bay rock, away from the arches' steel and the floor
+    frac = np.abs(before[:, 0] - np.round(before[:, 0]))
+    before = before[(frac > 0.25) & (before[:, 2] > 0.8)]
+    res = measure_thickness(PointCloud(before, frame="world"), PointCloud(np.concatenate(a_pts), frame="world"))
+    t = res.thickness[np.isfinite(res.thickness)]
+    bias = float(np.median(t)) - 0.10
+    print(f"10 cm layer on simulated rock: median bias {bias * 1e3:.2f} mm, |error| "
+          f"{np.median(np.abs(t - 0.10)) * 1e3:.2f} mm over {len(t)} of {len(before)} points")
+    assert len(t) > 0.8 * len(before)
+    assert abs(bias) < 0.0015
+    assert np.median(np.abs(t - 0.10)) < 0.010

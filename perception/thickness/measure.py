@@ -1,11 +1,18 @@
 """Sprayed thickness from a before and an after scan of the same area, along the surface normal.
 
-At each point p of the before scan: fit a plane to its k nearest before points (normal n,
-oriented into the tunnel, toward the after surface), fit a plane to the k nearest after points
-of p's foot on that plane, and intersect the normal line with it. The thickness is the
-distance along n between the two local planes, so sensor noise is averaged on both sides
-instead of entering once per point. Where no after points lie within ``max_thickness`` or the
-after neighbourhood is not a surface patch, the thickness is NaN (unmeasured).
+At each point p of the before scan: fit a plane to its k nearest before points (p's foot on
+it is the denoised surface point), take the lining's normal n from a wider neighbourhood
+(oriented into the tunnel, toward the after surface), fit a plane to the k nearest after points
+around where the normal line meets the after surface, and intersect the line with it, re-centring
+the after patch on the hit until it settles. The thickness is the distance along n between the
+two local planes, so sensor noise is averaged on both sides instead of entering once per point.
+Where no after points lie within ``max_thickness`` or the after neighbourhood is not a surface
+patch, the thickness is NaN (unmeasured).
+
+Why the wider normal: rough rock tilts a 20-point plane by 15-20 deg from the lining's
+direction, and a layer built along the lining's normal then reads cos(tilt) thin (5 % on the
+simulator's rock). Why the settling: the first after patch is centred on the before surface,
+a layer's thickness away from the hit; two re-centrings left a 3-7 mm thin bias on a 10 cm layer.
 """
 
 from __future__ import annotations
@@ -26,8 +33,12 @@ class ThicknessConfig:
     """Settings of ``measure_thickness``.
 
     Attributes:
-        k_before: neighbours for the before plane (and normal).
+        k_before: neighbours for the before plane (the foot point).
+        k_normal: neighbours for the normal line (the lining's direction, not the rock's
+            asperities).
         k_after: neighbours for the after plane.
+        max_iter: re-centrings of the after patch on the hit, at most (it stops earlier once
+            no point moves by more than 0.1 mm).
         max_thickness: [m] larger gaps are unmeasured (NaN).
         min_thickness: [m] thinner than this (negative: the after surface lies behind) is NaN.
         max_patch_radius: [m] after neighbours farther than this from the normal line make the
@@ -35,16 +46,20 @@ class ThicknessConfig:
 
     """
 
-    k_before: int = 20
-    k_after: int = 30
+    k_before: int = 30
+    k_normal: int = 100
+    k_after: int = 50
+    max_iter: int = 8
     max_thickness: float = 0.5
     min_thickness: float = -0.05
     max_patch_radius: float = 0.3
 
     def validate(self) -> None:
         """Need k >= 3 and max_thickness > min_thickness."""
-        if self.k_before < 3 or self.k_after < 3 or not self.max_thickness > self.min_thickness:
+        if min(self.k_before, self.k_normal, self.k_after) < 3 or not self.max_thickness > self.min_thickness:
             raise BadInput("thickness", f"need k >= 3 and max_thickness > min_thickness, got {self}")
+        if self.max_iter < 1:
+            raise BadInput("thickness", f"need max_iter >= 1, got {self.max_iter}")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -107,33 +122,40 @@ def measure_thickness(before: PointCloud, after: PointCloud,
     """
     if before.frame != after.frame:
         raise BadInput("after", f"frame {after.frame!r} differs from the before scan's {before.frame!r}")
-    if len(before) < config.k_before or len(after) < config.k_after:
-        raise BadInput("before/after", f"need at least {config.k_before} before and {config.k_after} "
+    k_b = min(config.k_before, config.k_normal)
+    if len(before) < k_b or len(after) < config.k_after:
+        raise BadInput("before/after", f"need at least {k_b} before and {config.k_after} "
                                        f"after points, got {len(before)} and {len(after)}")
     b, a = before.points, after.points
     tb = cKDTree(b)
-    _, ib = tb.query(b, k=config.k_before, workers=-1)
-    cb, nb = _planes(b, ib)
+    k_n = min(max(config.k_normal, config.k_before), len(b))
+    _, ib = tb.query(b, k=k_n, workers=-1)
+    ib = ib.reshape(len(b), -1)
+    # the nearest indices come sorted by distance: the foot's plane is a prefix of the normal's
+    cb, nplane = _planes(b, ib[:, :min(config.k_before, k_n)])
+    _, nb = _planes(b, ib[:, :min(config.k_normal, k_n)])
     if inside is None:
         c, u = _axis_line(b, nb)
         inside = c + np.outer((b - c) @ u, u)
-    flip = np.einsum("ij,ij->i", np.asarray(inside) - b, nb) < 0
-    nb[flip] *= -1
+    nb[np.einsum("ij,ij->i", np.asarray(inside) - b, nb) < 0] *= -1
     # foot of p on its before plane: the denoised surface point
-    foot = b - np.einsum("ij,ij->i", b - cb, nb)[:, None] * nb
+    foot = b - np.einsum("ij,ij->i", b - cb, nplane)[:, None] * nplane
     ta = cKDTree(a)
-    da, ia = ta.query(foot, k=config.k_after, workers=-1)
-    ca, na = _planes(a, ia)
-    denom = np.einsum("ij,ij->i", nb, na)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.einsum("ij,ij->i", ca - foot, na) / denom
-    # second pass: re-centre the after patch on the normal line's hit, for curved surfaces
-    hit = foot + np.nan_to_num(t)[:, None] * nb
-    da, ia = ta.query(hit, k=config.k_after, workers=-1)
-    ca, na = _planes(a, ia)
-    denom = np.einsum("ij,ij->i", nb, na)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.einsum("ij,ij->i", ca - foot, na) / denom
+    hit = foot
+    t = np.zeros(len(b))
+    for _ in range(config.max_iter):
+        da, ia = ta.query(hit, k=config.k_after, workers=-1)
+        ca, na = _planes(a, ia)
+        denom = np.einsum("ij,ij->i", nb, na)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_new = np.einsum("ij,ij->i", ca - foot, na) / denom
+        settled = np.max(np.abs(np.clip(np.nan_to_num(t_new), config.min_thickness, config.max_thickness) - t),
+                         initial=0.0) < 1e-4
+        t = np.clip(np.nan_to_num(t_new), config.min_thickness, config.max_thickness)
+        hit = foot + t[:, None] * nb
+        if settled:
+            break
+    t = t_new
     bad = ~np.isfinite(t) | (np.abs(denom) < 0.5) | (t > config.max_thickness) | (t < config.min_thickness)
     bad |= da[:, -1] > config.max_patch_radius
     t[bad] = np.nan
