@@ -297,6 +297,9 @@ def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, cleara
     return move, nxt
 
 
+_LEAN_WHOLE = 0.8  # share of a full footprint's points that makes a leaned sample's footprint judged
+
+
 def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: float,
                params: SprayParams) -> list:
     """Runs of a leaned pass cut where the jet would leave the verifier's band on the area's surface.
@@ -309,10 +312,29 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     """
     tree, P, Nrm, spacing, full = geo
     err, ang, status = pose_geometry(O_noz, A, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
-    bad = (status == 0) & ((err > 0.045) | (ang > math.degrees(tilt) + params.max_angle_deg - 0.5))
+    # Where the area ends at the floor, a footprint is partly off its points: their plane tilts
+    # by the foot normals' error, which a jet leaned 25-45 deg turns into centimetres of
+    # standoff (on the demo 11 % of such samples read over 5 cm off on the perceived bay, 0.3 %
+    # on the true rock). Only footprints that lie nearly whole on the area are judged.
+    aim = O_noz + params.standoff * A
+    whole = np.fromiter((len(b) for b in tree.query_ball_point(aim, 2 * params.sigma_ref)), int, len(aim)) \
+        >= _LEAN_WHOLE * full
+    bad = (status == 0) & whole & ((err > 0.045) | (ang > math.degrees(tilt) + params.max_angle_deg - 0.5))
     if not bad.any():
         return runs
     return [(s0 + k, s0 + j, Q[k:j]) for s0, s1, Q in runs for k, j in _spans(~bad[s0:s1]) if j - k >= 5]
+
+
+def _embed_missed(s: float, missed: list[float] | None, spacing: float) -> bool:
+    """Whether a first-layer line at profile position ``s`` lies where an embed pass missed.
+
+    An embed pass that cannot reach a wall's foot leaves the strip beside its arch there to
+    the first layer's lines, which then run full length (on the demo the feet beside the arches
+    had been 30-50 % thin).
+    """
+    if not missed or not math.isfinite(s):
+        return False
+    return bool(np.min(np.abs(np.asarray(missed) - s)) <= 0.5 * spacing)
 
 
 def _spans(ok: np.ndarray) -> list[tuple[int, int]]:
@@ -512,18 +534,21 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         safe = _safe_pose(ik, surf, _ax)
         skipped_pts, skipped_nrm = [], []
         failed_sides: set[bool] = set()  # sides of the apex (s <= apex) whose embed pass failed
+        lost_s: dict[bool, list[float]] = {}  # per side, profile positions an embed pass missed
         use = [p for p in passes if p.kind != "fallback"]
         fallback: dict | None = None  # full-length first-layer lines, made when an embed pass fails
         queue = list(use)
         while queue:
             sp = queue.pop(0)
-            if sp.kind == "line" and sp.layer == 0 and (sp.s <= surf.s_apex) in failed_sides \
-                    and raster is raster_passes and fallback is None:
+            full_line = sp.kind == "line" and sp.layer == 0 and (
+                (sp.s <= surf.s_apex) in failed_sides or _embed_missed(sp.s, lost_s.get(sp.s <= surf.s_apex),
+                                                                        params.spacing))
+            if full_line and raster is raster_passes and fallback is None:
                 fallback = {round(p.s, 6): p for p in raster(area.id, surf, _ax, params.replace(embed_arches=False),
                                                              line_ends[area.id]) if p.kind == "line" and p.layer == 0}
-            if sp.kind == "line" and sp.layer == 0 and (sp.s <= surf.s_apex) in failed_sides \
-                    and fallback and round(sp.s, 6) in fallback:
-                # that side's embed pass failed: its first-layer lines run full length instead
+            if full_line and fallback and round(sp.s, 6) in fallback:
+                # that side's embed pass failed (or missed this line's part of the profile, as at
+                # a foot it cannot reach): its first-layer lines run full length instead
                 f = fallback.pop(round(sp.s, 6))
                 forward = np.dot(sp.surface[-1] - sp.surface[0], f.surface[-1] - f.surface[0]) > 0
                 sp = SprayPass(f.area_id, "line", 0, f.surface if forward else f.surface[::-1].copy(),
@@ -551,10 +576,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 mask[s0:s1] = True
                 whole_head, whole_tail = s0 == 0, s1 == len(O_noz)
                 speed = speeds[sp.layer] if sp.kind == "line" else sp.speed
-                if lean_deg:
-                    # an oblique jet spreads its material over 1 / cos of the area: slower by cos
-                    # to lay the layer (within the allowed angle the loss stays under 1.5 %)
-                    speed *= math.cos(math.radians(lean_deg))
+                # A leaned line keeps the layer's speed: its footprint stretches by 1 / cos(lean)
+                # up and down the profile, but the material per metre of line is the same, and the
+                # comb of lines spreads it to the same mean thickness. (Running it slower by cos
+                # had made up for feet beside the arches that the embed passes missed; those now
+                # take full-length lines. Demo: within +-10 % 91.7 / 98.1 / 91.1 % slower by cos,
+                # 91.8 / 98.1 / 90.8 % at speed, plan efficiency 0.889 -> 0.893 per end bay.)
                 seg = pass_segment(sp.surface[s0:s1], Q, speed, lim, area.id, sp.kind, sp.layer)
                 seg.lean_deg = lean_deg
                 if not whole_tail:  # the run stops at the keep-off distance, at speed: room to brake
@@ -636,10 +663,14 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                                 * params.sample_step * params.spacing, 4),
                                "x_range": [round(float(xm.min()), 3), round(float(xm.max()), 3)],
                                "z_range": [round(float(pts[:, 2].min()), 3), round(float(pts[:, 2].max()), 3)]})
-            if sp.kind == "embed" and mask.mean() < 0.8:  # most of an embed pass is lost
-                mid = sp.surface[len(sp.surface) // 2]
-                s_mid = float(surf.s_of_point[np.argmin(np.sum((surf.points - mid) ** 2, axis=1))])
-                failed_sides.add(s_mid <= surf.s_apex)
+            if sp.kind == "embed" and not mask.all():
+                _, near = cKDTree(surf.points).query(sp.surface)
+                s_pass = surf.s_of_point[near]
+                side = bool(np.median(s_pass) <= surf.s_apex)
+                if mask.mean() < 0.8:  # most of an embed pass is lost
+                    failed_sides.add(side)
+                else:
+                    lost_s.setdefault(side, []).extend(s_pass[~mask].tolist())
             if not mask.all():
                 miss = ~mask
                 pts = sp.surface[miss]

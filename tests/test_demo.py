@@ -37,9 +37,11 @@ def test_demo_writes_every_file(run_dir):
     assert v["geometry_violation_share"]["angle"] < 0.2
     areas = json.loads((run_dir / "spray_areas.json").read_text())
     assert areas["frame"] == "base_link" and len(areas["areas"]) == 3  # all 3 bays
-    # the lining before any touch-up (measured 94 %, 93 %, 87 % within +-10 %; target 90 %)
+    # the lining before any touch-up: the target, 90 % of each bay within +-10 % (measured
+    # 91.8 %, 98.1 %, 90.8 %; 90.0 %, 96.6 %, 89.1 % before the feet beside the arches took
+    # full-length lines where the embed passes miss them)
     cov = json.loads((run_dir / "coverage.json").read_text())
-    assert [b["within_10pct"] >= 0.8 for b in cov["bays"]] == [True] * 3, cov["bays"]
+    assert [b["within_10pct"] >= 0.9 for b in cov["bays"]] == [True] * 3, cov["bays"]
     assert sum(b["area_m2"] for b in cov["bays"]) == pytest.approx(3 * cov["bays"][1]["area_m2"], rel=1e-6)
     html = (run_dir / "report.html").read_text()
     assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")

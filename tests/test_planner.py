@@ -103,9 +103,10 @@ def test_pass_speed_builds_the_layer(boom, bay, planned):
     plain = [s for s in layer1 if not s.lean_deg]
     assert all(s.speed == pytest.approx(plain[0].speed, rel=1e-9) for s in plain)
     assert plain[0].speed == pytest.approx(v_expected, rel=0.02)
-    # a line leaned beyond the allowed angle (a foot) runs slower by cos: its jet lays the same
-    assert all(s.speed == pytest.approx(plain[0].speed * math.cos(math.radians(s.lean_deg)), rel=1e-9)
-               for s in segs if s.kind == "line" and s.lean_deg)
+    # a line leaned beyond the allowed angle (a foot) keeps the layer's speed: its footprint
+    # stretches along the profile, but it lays the same material per metre of line
+    leaned = [s for s in layer1 if s.lean_deg]
+    assert leaned and all(s.speed == pytest.approx(plain[0].speed, rel=1e-9) for s in leaned)
     assert p.min_speed <= v_expected <= p.max_speed
     # Total spray-on time (turnarounds included: they spray over the arch) deposits the target
     # over what the lines cover: the bay's lining (arch centre to arch centre), the seam overlap
@@ -311,6 +312,30 @@ def test_feet_out_of_reach_lean_up_the_wall_and_the_verifier_judges_the_lean(boo
     strict = plan_areas([bay], boom, SprayParams(max_lean_deg=0.0))
     assert not strict.trajectory.leaned and not strict.bays[0].leaned
     assert strict.bays[0].unreachable_m2 > planned.bays[0].unreachable_m2 + 0.1
+
+
+def test_feet_the_embed_passes_miss_take_full_length_first_layer_lines(boom, bay, planned):
+    """The embed passes stop short of the floor (the nozzle would sit on it): the first layer's
+    lines there run from arch to arch instead of leaving the strips beside the arches to them.
+    (Before, those strips got the second layer only: on the demo the feet beside every arch
+    were 30-50 % thin.)"""
+
+    def aims(seg):
+        T = np.array([boom.T_base_frame(q) for q in seg.waypoints])
+        return T[:, :3, 3] + SprayParams().standoff * T[:, :3, 2]
+
+    span = bay.arch_x[1] - bay.arch_x[0]
+    passes = [(s, aims(s)) for s in planned.segments if isinstance(s, PassSegment) and s.layer == 0]
+    embeds = [h for s, h in passes if s.kind == "embed"]
+    lines = [h for s, h in passes if s.kind == "line"]
+    for side in (1, -1):
+        lowest_embed = min(h[:, 2].min() for h in embeds if np.sign(h[:, 1].mean()) == side)
+        assert lowest_embed > 0.0  # the case under test: the embed passes miss the very foot
+        wall = [h for h in lines if np.sign(h[:, 1].mean()) == side]
+        foot = min(wall, key=lambda h: h[:, 2].mean())
+        mid = [h for h in wall if 2.0 < h[:, 2].mean() < 4.0]
+        assert np.ptp(foot[:, 0]) > 0.95 * span, (side, np.ptp(foot[:, 0]))
+        assert mid and all(np.ptp(h[:, 0]) < 0.8 * span for h in mid)  # beside the embed strips
 
 
 def test_bad_leaned_intervals_and_lean_limits_are_refused(planned):
