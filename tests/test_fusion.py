@@ -7,9 +7,8 @@ the detector); ``test_frontal_with_the_shipped_detector`` runs the production pa
 
 from __future__ import annotations
 
-from collections import deque
-
 import math
+from collections import deque
 
 import numpy as np
 import pytest
