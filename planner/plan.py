@@ -297,7 +297,7 @@ def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, cleara
     return move, nxt
 
 
-_LEAN_WHOLE = 0.8  # share of a full footprint's points that makes a leaned sample's footprint judged
+_LEAN_WHOLE = 0.6  # share of a full footprint's points that makes a leaned sample's footprint judged
 
 
 def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: float,
@@ -315,7 +315,9 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     # Where the area ends at the floor, a footprint is partly off its points: their plane tilts
     # by the foot normals' error, which a jet leaned 25-45 deg turns into centimetres of
     # standoff (on the demo 11 % of such samples read over 5 cm off on the perceived bay, 0.3 %
-    # on the true rock). Only footprints that lie nearly whole on the area are judged.
+    # on the true rock, all with under 55 % of a full footprint). Only footprints with at
+    # least 60 % on the area are judged (the mine section's feet: 9.4 % off the band with 60 %,
+    # 10.6 % with 80 %, 9.2 % judging every footprint).
     aim = O_noz + params.standoff * A
     whole = np.fromiter((len(b) for b in tree.query_ball_point(aim, 2 * params.sigma_ref)), int, len(aim)) \
         >= _LEAN_WHOLE * full

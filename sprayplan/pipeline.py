@@ -219,6 +219,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                 before_share = np.mean([b.within_10pct for b in cov.bays])
                 after_share = np.mean([b.within_10pct for b in cand.bays])
                 out_d["predicted_within_10pct"] = [round(before_share, 4), round(after_share, 4)]
+                out_d["predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
+                                                          for c in (cov, cand)]
                 if after_share > before_share:
                     cov2 = cand
                 else:
