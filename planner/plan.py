@@ -327,16 +327,23 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     return [(s0 + k, s0 + j, Q[k:j]) for s0, s1, Q in runs for k, j in _spans(~bad[s0:s1]) if j - k >= 5]
 
 
-def _embed_missed(s: float, missed: list[float] | None, spacing: float) -> bool:
-    """Whether a first-layer line at profile position ``s`` lies where an embed pass missed.
+def _embed_missed(s: float, missed: list[float] | None, spacing: float, s_range: tuple[float, float],
+                  step: float) -> bool:
+    """Whether most of a first-layer line's band lies where an embed pass missed.
 
     An embed pass that cannot reach a wall's foot leaves the strip beside its arch there to
     the first layer's lines, which then run full length (on the demo the feet beside the arches
-    had been 30-50 % thin).
+    had been 30-50 % thin). The band is the line's share of the profile, ``spacing`` wide,
+    inside the area; ``missed`` are the profile positions of the embed samples (``step`` apart)
+    that no pose reached.
     """
     if not missed or not math.isfinite(s):
         return False
-    return bool(np.min(np.abs(np.asarray(missed) - s)) <= 0.5 * spacing)
+    lo, hi = max(s - 0.5 * spacing, s_range[0]), min(s + 0.5 * spacing, s_range[1])
+    if hi - lo < step:  # a line past the foot: its band's part on the area
+        lo, hi = (s_range[0], s_range[0] + step) if s < s_range[0] + step else (s_range[1] - step, s_range[1])
+    m = np.asarray(missed)
+    return bool(np.count_nonzero((m >= lo) & (m <= hi)) * step >= 0.5 * (hi - lo))
 
 
 def _spans(ok: np.ndarray) -> list[tuple[int, int]]:
@@ -543,8 +550,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         while queue:
             sp = queue.pop(0)
             full_line = sp.kind == "line" and sp.layer == 0 and (
-                (sp.s <= surf.s_apex) in failed_sides or _embed_missed(sp.s, lost_s.get(sp.s <= surf.s_apex),
-                                                                        params.spacing))
+                (sp.s <= surf.s_apex) in failed_sides
+                or _embed_missed(sp.s, lost_s.get(sp.s <= surf.s_apex), line_pitch, surf.s_range, params.sample_step))
             if full_line and raster is raster_passes and fallback is None:
                 fallback = {round(p.s, 6): p for p in raster(area.id, surf, _ax, params.replace(embed_arches=False),
                                                              line_ends[area.id]) if p.kind == "line" and p.layer == 0}

@@ -38,7 +38,7 @@ def test_demo_writes_every_file(run_dir):
     areas = json.loads((run_dir / "spray_areas.json").read_text())
     assert areas["frame"] == "base_link" and len(areas["areas"]) == 3  # all 3 bays
     # the lining before any touch-up: the target, 90 % of each bay within +-10 % (measured
-    # 91.8 %, 98.1 %, 90.8 %; 90.0 %, 96.6 %, 89.1 % before the feet beside the arches took
+    # 91.9 %, 98.9 %, 90.9 %; 90.0 %, 96.6 %, 89.1 % before the feet beside the arches took
     # full-length lines where the embed passes miss them)
     cov = json.loads((run_dir / "coverage.json").read_text())
     assert [b["within_10pct"] >= 0.9 for b in cov["bays"]] == [True] * 3, cov["bays"]
