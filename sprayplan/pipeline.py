@@ -231,6 +231,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         return measured, out_d, cov2, traj2
 
     measured, loop, cov_after, traj2 = st.run("closed loop", closed_loop)
+    if traj2 is not None:
+        write_json_atomic(out / "trajectory_touch_up.json", traj2.to_json(), compact=True)
 
     interlock = None
     if getattr(scene, "obstacles", ()):
