@@ -9,7 +9,8 @@ in one run, on the same capture of the default (frontal) scene and of the inclin
 line refinement (one pair of lines per box, the two longest), ours in the image (tiles along
 the arch, the outermost long lines) and ours refined in the whole scan
 (perception/fusion/scan3d.py). Also the ablation of Tables 2 and 3: overlap TN / (TN + FN) and
-precision over every capture, bays found and the merged arch_x errors.
+precision over every capture, bays found, the merged arch_x errors and the merged planes' errors
+over the whole arch (the true arch's design line against each perceived plane).
 
 Boxes: the shipped detector when perception/models/ holds it (its time is the ``detect``
 stage), else the simulator's truth boxes (TRUTH BOXES; ``detect`` is then ~0).
@@ -32,6 +33,23 @@ def _calib(cs):
 
     c = cs.calib
     return Calibration(CameraModel(c["K"], c["dist"], c["width"], c["height"]), c["T_lidar_camera"])
+
+
+def _plane_errors(areas, arches_x: np.ndarray, world, robot) -> np.ndarray:
+    """Distances [m] of the true arches' profile points (design line, every 0.2 m) to the perceived planes.
+
+    ``arch_x`` is a plane's position at one point; a plane that is tilted is off by more at the
+    feet and the crown, which is what the issue's "within 2 cm" is about.
+    """
+    T_base_world = np.linalg.inv(world.T_world_base)
+    out = []
+    for a in areas:
+        for plane, x in zip(a.arch_planes, a.arch_x, strict=True):
+            xw = float(arches_x[np.argmin(np.abs(arches_x - x))])
+            pts, _, _ = world.tunnel.design_line(0.2, x=xw)
+            pb = pts @ T_base_world[:3, :3].T + T_base_world[:3, 3]
+            out.append(np.abs(pb @ plane[:3] + plane[3]))
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 def main() -> None:
@@ -58,7 +76,8 @@ def main() -> None:
                 "ours (+ scan)": FusionConfig()}
     for name in ("frontal", "inclined"):
         scene = sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=11)
-        cs = sim.simulate(scene)
+        world = sim.SimWorld(scene, robot=robot)
+        cs = sim.simulate(scene, world=world)
         calib = _calib(cs)
         def kw_of(i, cs=cs):
             return {"detector": detector} if detector else {"boxes": cs.images[i].boxes}
@@ -104,8 +123,11 @@ def main() -> None:
             areas, _ = merge_captures(res)
             ax = np.array([a["x"] for a in cs.truth["arches"]])
             err = [abs(x - ax[np.argmin(np.abs(ax - x))]) * 100 for a in areas for x in a.arch_x]
+            over = _plane_errors(areas, ax, world, robot) * 100
             print(f"  {vname:24s} overlap {o:.3f}  precision {p:.3f}  bays {len(areas)}  arch_x err "
-                  + (f"median {np.median(err):.1f} max {np.max(err):.1f}" if err else "-"))
+                  + (f"median {np.median(err):.1f} max {np.max(err):.1f}" if err else "-")
+                  + (f"; over the arch: median {np.median(over):.1f} max {np.max(over):.1f}"
+                     if len(over) else ""))
 
 
 if __name__ == "__main__":
