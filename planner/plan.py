@@ -60,6 +60,11 @@ class BayReport:
         slowed: passes slowed below their speed by joint limits: {"requested", "speed", "kind"}.
         skipped: why reachable runs were skipped (a move across a joint limit or the surface).
         suggestion: where the rig could stand to reach the skipped parts, or "".
+        unobserved_m2: the part of the bay planned on no data: where a footprint (2 sigma_ref
+            around the surface) holds fewer than 3 of the area's points, the surface there is
+            bridged along the profile, not measured (on the demo, the far bay's crown, which no
+            ring of the LiDAR reaches). A rescan from another pose would see it.
+        unobserved_z: [lowest, highest] z of that part [m], [] when none.
 
     """
 
@@ -77,6 +82,8 @@ class BayReport:
     skipped: tuple = ()
     suggestion: str = ""
     leaned: tuple = ()
+    unobserved_m2: float = 0.0
+    unobserved_z: tuple = ()
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -344,6 +351,23 @@ def _embed_missed(s: float, missed: list[float] | None, spacing: float, s_range:
         lo, hi = (s_range[0], s_range[0] + step) if s < s_range[0] + step else (s_range[1] - step, s_range[1])
     m = np.asarray(missed)
     return bool(np.count_nonzero((m >= lo) & (m <= hi)) * step >= 0.5 * (hi - lo))
+
+
+def _unobserved(area: SprayArea, surf, ax: tuple[float, float], params: SprayParams, area_m2: float,
+                cell: float = 0.1) -> tuple[float, tuple]:
+    """Area [m^2] of the bay whose surface no point measures, and its z range (``BayReport``)."""
+    xs = np.arange(ax[0] - params.overrun + 0.5 * cell, ax[1] + params.overrun, cell)
+    ss = np.arange(surf.s_range[0] + 0.5 * cell, surf.s_range[1], cell)
+    if not len(xs) or not len(ss):
+        return 0.0, ()
+    X, S = np.meshgrid(xs, ss, indexing="ij")
+    P, _ = surf.sample(X.ravel(), S.ravel(), max(params.sigma_ref, 2 * params.sample_step))
+    n = cKDTree(area.points).query_ball_point(P, 2 * params.sigma_ref, return_length=True)
+    none = n < 3
+    if not none.any():
+        return 0.0, ()
+    z = P[none, 2]
+    return round(float(none.mean() * area_m2), 3), (round(float(z.min()), 2), round(float(z.max()), 2))
 
 
 def _spans(ok: np.ndarray) -> list[tuple[int, int]]:
@@ -721,10 +745,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         if skipped_pts:
             suggestion = _suggest_rig_shift(ik, np.concatenate(skipped_pts), np.concatenate(skipped_nrm),
                                             surf.axis, params)
+        unseen_m2, unseen_z = _unobserved(area, surf, _ax, params, area_m2)
         reports.append(BayReport(area.id, round(area_m2, 4), round(lb, 3), round(t_bay, 3),
                                  round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,
                                  n_pass, tuple(unreachable), round(lost, 4), round(math.degrees(max_tilt), 2),
-                                 tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion, tuple(leaned)))
+                                 tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion, tuple(leaned),
+                                 unseen_m2, unseen_z))
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))

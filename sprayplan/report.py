@@ -185,12 +185,16 @@ def build_report(run_dir: str | Path) -> str:
     rrows = []
     for b in plan.get("bays", []):
         leaned = b.get("leaned", [])
+        unseen = b.get("unobserved_z") or []
         rrows.append([b["area_id"], f"{b.get('unreachable_m2', 0):.2f}", len(b.get("unreachable", [])),
                       f"{b.get('max_angle_deg', 0):.1f}",
                       f"{sum(e['area_m2'] for e in leaned):.2f} m2 in {len(leaned)} passes" if leaned else "-",
+                      f"{b.get('unobserved_m2', 0):.2f}"
+                      + (f" (z {unseen[0]:.1f}-{unseen[1]:.1f} m)" if unseen else ""),
                       b.get("suggestion", "") or "-"])
     parts.append("<h2>Reachability</h2>" + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
-                                                       "leaned beyond the angle limit", "suggestion"]))
+                                                       "leaned beyond the angle limit",
+                                                       "planned on no scan data m2", "suggestion"]))
     # perception quality and closed loop
     parts.append("<h2>Perception against simulator truth</h2><pre>"
                  + html.escape(json.dumps(metrics.get("perception", {}), indent=1)[:4000]) + "</pre>")

@@ -380,3 +380,22 @@ def test_a_gap_in_the_crown_data_is_bridged_along_the_arch():
     assert np.max(np.abs(r - 4.5)) < 0.01
     radial = -Ps[:, 1:] / r[:, None]
     assert np.degrees(np.arccos(np.clip(np.sum(Ns[:, 1:] * radial, axis=1), -1, 1))).max() < 3.0
+
+
+def test_a_bay_partly_unscanned_reports_what_was_planned_on_no_data(boom, bay, planned):
+    """Where no point measures the surface (the far bay's crown in the demo: no ring reaches it)
+    the plan bridges the gap along the profile and says how much of the bay that is."""
+    import dataclasses
+
+    assert planned.bays[0].unobserved_m2 < 0.1 and not planned.bays[0].unobserved_z
+    # cut a crown patch 3 m along the profile, the bay's full width, out of the scan
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    s_mid = 0.5 * (surf.s_range[0] + surf.s_range[1])
+    keep = np.abs(surf.s_of_point - s_mid) > 1.5
+    holed = dataclasses.replace(bay, points=bay.points[keep], normals=bay.normals[keep])
+    rep = plan_areas([holed], boom, SprayParams()).bays[0]
+    # 3 m less a footprint (2 sigma_ref = 0.3 m) at each edge of the hole, times the bay's 1 m
+    print(f"unobserved {rep.unobserved_m2} m2 at z {rep.unobserved_z}")
+    assert 1.9 < rep.unobserved_m2 < 3.0, rep.unobserved_m2
+    assert rep.unobserved_z[0] > 6.0 and rep.unobserved_z[1] < 8.5  # the crown
+    assert rep.as_dict()["unobserved_z"] == list(rep.unobserved_z)

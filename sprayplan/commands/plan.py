@@ -176,6 +176,10 @@ def run(args: argparse.Namespace) -> int:
         un = b.unreachable_m2
         print(f"{b.area_id:>4}{b.area_m2:>9.2f}{b.lower_bound_s:>9.1f}{b.time_s:>9.1f}{b.efficiency:>7.3f}"
               f"{b.passes:>8}  {un:.2f} m2 {b.suggestion}")
+        if b.unobserved_m2 > 0.05:
+            z0, z1 = b.unobserved_z
+            print(f"      bay {b.area_id}: {b.unobserved_m2:.2f} m2 at z {z0:.1f}-{z1:.1f} m planned on no scan data "
+                  "(the surface bridged there): scan it from another pose to check")
     print(rep.summary())
     print(f"wrote {args.out} and {report_path}")
     return 0 if rep.ok else 1
