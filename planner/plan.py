@@ -742,7 +742,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         lost = min(sum(u["area_m2"] for u in unreachable if u["kind"] == "line") / params.layers, area_m2)
         lb = params.lower_bound_s(area_m2 - lost)
         suggestion = ""
-        if skipped_pts:
+        if skipped_pts and lost > 0.005:  # (an embed pass's miss that lines spray instead loses nothing)
             suggestion = _suggest_rig_shift(ik, np.concatenate(skipped_pts), np.concatenate(skipped_nrm),
                                             surf.axis, params)
         unseen_m2, unseen_z = _unobserved(area, surf, _ax, params, area_m2)

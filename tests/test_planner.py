@@ -388,6 +388,9 @@ def test_a_bay_partly_unscanned_reports_what_was_planned_on_no_data(boom, bay, p
     import dataclasses
 
     assert planned.bays[0].unobserved_m2 < 0.1 and not planned.bays[0].unobserved_z
+    # nothing of it is lost either (its embed passes' misses at the feet take full-length lines):
+    # no rig move is suggested
+    assert planned.bays[0].unreachable_m2 < 0.005 and planned.bays[0].suggestion == ""
     # cut a crown patch 3 m along the profile, the bay's full width, out of the scan
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
     s_mid = 0.5 * (surf.s_range[0] + surf.s_range[1])
