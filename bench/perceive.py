@@ -35,7 +35,7 @@ def _calib(cs):
     return Calibration(CameraModel(c["K"], c["dist"], c["width"], c["height"]), c["T_lidar_camera"])
 
 
-def _plane_errors(areas, arches_x: np.ndarray, world, robot) -> np.ndarray:
+def _plane_errors(areas, arches_x: np.ndarray, world) -> np.ndarray:
     """Distances [m] of the true arches' profile points (design line, every 0.2 m) to the perceived planes.
 
     ``arch_x`` is a plane's position at one point; a plane that is tilted is off by more at the
@@ -123,7 +123,7 @@ def main() -> None:
             areas, _ = merge_captures(res)
             ax = np.array([a["x"] for a in cs.truth["arches"]])
             err = [abs(x - ax[np.argmin(np.abs(ax - x))]) * 100 for a in areas for x in a.arch_x]
-            over = _plane_errors(areas, ax, world, robot) * 100
+            over = _plane_errors(areas, ax, world) * 100
             print(f"  {vname:24s} overlap {o:.3f}  precision {p:.3f}  bays {len(areas)}  arch_x err "
                   + (f"median {np.median(err):.1f} max {np.max(err):.1f}" if err else "-")
                   + (f"; over the arch: median {np.median(over):.1f} max {np.max(over):.1f}"

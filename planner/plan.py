@@ -326,8 +326,7 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     # least 60 % on the area are judged (the mine section's feet: 9.4 % off the band with 60 %,
     # 10.6 % with 80 %, 9.2 % judging every footprint).
     aim = O_noz + params.standoff * A
-    whole = np.fromiter((len(b) for b in tree.query_ball_point(aim, 2 * params.sigma_ref)), int, len(aim)) \
-        >= _LEAN_WHOLE * full
+    whole = tree.query_ball_point(aim, 2 * params.sigma_ref, return_length=True) >= _LEAN_WHOLE * full
     bad = (status == 0) & whole & ((err > 0.045) | (ang > math.degrees(tilt) + params.max_angle_deg - 0.5))
     if not bad.any():
         return runs

@@ -27,6 +27,14 @@ def test_demo_writes_every_file(run_dir):
         assert (run_dir / name).is_file(), name
     m = json.loads((run_dir / "metrics.json").read_text())
     assert set(m["stages_s"]) >= {"simulate", "perceive", "plan", "verify", "coverage", "closed loop"}
+    # a touch-up the closed loop keeps is written for the rig to run; none, no file
+    kept = bool(m["closed_loop"].get("touch_up_time_s"))
+    assert (run_dir / "trajectory_touch_up.json").is_file() == kept
+    if kept:
+        from planner import JointTrajectory
+
+        t2 = JointTrajectory.from_json(json.loads((run_dir / "trajectory_touch_up.json").read_text()))
+        assert t2.duration == pytest.approx(m["closed_loop"]["touch_up_time_s"])
     v = m["verify"]
     assert v["limits_ok"]  # joint limits (finite differences) and keep-off: no violation
     for k in ("position", "velocity", "acceleration", "jerk", "keep_off"):

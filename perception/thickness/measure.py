@@ -122,18 +122,16 @@ def measure_thickness(before: PointCloud, after: PointCloud,
     """
     if before.frame != after.frame:
         raise BadInput("after", f"frame {after.frame!r} differs from the before scan's {before.frame!r}")
-    k_b = min(config.k_before, config.k_normal)
-    if len(before) < k_b or len(after) < config.k_after:
-        raise BadInput("before/after", f"need at least {k_b} before and {config.k_after} "
+    if len(before) < config.k_before or len(after) < config.k_after:
+        raise BadInput("before/after", f"need at least {config.k_before} before and {config.k_after} "
                                        f"after points, got {len(before)} and {len(after)}")
     b, a = before.points, after.points
     tb = cKDTree(b)
-    k_n = min(max(config.k_normal, config.k_before), len(b))
-    _, ib = tb.query(b, k=k_n, workers=-1)
-    ib = ib.reshape(len(b), -1)
-    # the nearest indices come sorted by distance: the foot's plane is a prefix of the normal's
-    cb, nplane = _planes(b, ib[:, :min(config.k_before, k_n)])
-    _, nb = _planes(b, ib[:, :min(config.k_normal, k_n)])
+    # one query for both planes: the nearest come sorted by distance, so each is a prefix
+    k_n = min(config.k_normal, len(b))
+    _, ib = tb.query(b, k=max(config.k_before, k_n), workers=-1)
+    cb, nplane = _planes(b, ib[:, :config.k_before])
+    _, nb = _planes(b, ib[:, :k_n])
     if inside is None:
         c, u = _axis_line(b, nb)
         inside = c + np.outer((b - c) @ u, u)
@@ -149,9 +147,10 @@ def measure_thickness(before: PointCloud, after: PointCloud,
         denom = np.einsum("ij,ij->i", nb, na)
         with np.errstate(divide="ignore", invalid="ignore"):
             t_new = np.einsum("ij,ij->i", ca - foot, na) / denom
-        settled = np.max(np.abs(np.clip(np.nan_to_num(t_new), config.min_thickness, config.max_thickness) - t),
-                         initial=0.0) < 1e-4
-        t = np.clip(np.nan_to_num(t_new), config.min_thickness, config.max_thickness)
+        # the hit stays within the measurable range (a hole's NaN or a far outlier must not wander)
+        t_hit = np.clip(np.nan_to_num(t_new), config.min_thickness, config.max_thickness)
+        settled = np.max(np.abs(t_hit - t), initial=0.0) < 1e-4
+        t = t_hit
         hit = foot + t[:, None] * nb
         if settled:
             break
