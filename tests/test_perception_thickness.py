@@ -87,6 +87,18 @@ def test_thickness_cli_writes_ply_with_property_and_json(tmp_path):
     assert summary["all"]["count"] == len(before) and len(summary["bays"]) == 3
 
 
+def test_thickness_cli_too_few_points_names_the_files_exit_2(tmp_path):
+    before, after, _ = _scans(65, n=12000)
+    (tmp_path / "b.pcd").write_bytes(encode_pcd(before))
+    (tmp_path / "few.pcd").write_bytes(encode_pcd(PointCloud(after.points[:20], frame="world")))
+    out = tmp_path / "run" / "thickness.ply"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "thickness", "--before", str(tmp_path / "b.pcd"),
+                        "--after", str(tmp_path / "few.pcd"), "--out", str(out)],
+                       capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 2 and "few.pcd" in r.stderr and "50 after points" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not out.exists() and not out.parent.exists()
+
+
 def test_thickness_cli_bad_input_exit_2(tmp_path):
     (tmp_path / "b.pcd").write_bytes(b"VERSION 0.7\nFIELDS x y z\n")
     r = subprocess.run([sys.executable, "-m", "sprayplan", "thickness", "--before", str(tmp_path / "b.pcd"),

@@ -58,8 +58,11 @@ def run(args: argparse.Namespace) -> int:
     before = load_cloud(args.before, frame="scan")
     after = load_cloud(args.after, frame="scan")
     cfg = ThicknessConfig(max_thickness=args.max_thickness)
-    res = measure_thickness(PointCloud(before.points, frame="scan"), PointCloud(after.points, frame="scan"),
-                            cfg)
+    try:
+        res = measure_thickness(PointCloud(before.points, frame="scan"), PointCloud(after.points, frame="scan"),
+                                cfg)
+    except BadInput as e:  # name the files, not the tool's arguments
+        raise BadInput(f"{args.before} / {args.after}", e.reason) from e
     summary = thickness_summary(res, bay_ranges(res.points[:, 0], args.bay_length, arches),
                                 target=args.target_thickness)
     summary.update({"before": str(args.before), "after": str(args.after), "ply": args.out.name})
