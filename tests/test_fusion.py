@@ -103,6 +103,38 @@ def test_inclined_overlap_and_precision(scenes):
     assert not any("beyond the image" in n for r in runs["ours"] for n in r.notes)
 
 
+def _over_the_arch(name: str, cs, areas, boom) -> np.ndarray:
+    """Distances [m] of the true arches' design lines (every 0.2 m, foot to foot) to the merged planes."""
+    import sim
+
+    world = sim.SimWorld(sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=SEED), robot=boom)
+    T = np.linalg.inv(world.T_world_base)
+    arch_x = np.array([a["x"] for a in cs.truth["arches"]])
+    out = []
+    for a in areas:
+        for row, x in zip(a.arch_planes, a.arch_x, strict=True):
+            line = world.tunnel.design_line(0.2, x=float(arch_x[np.argmin(np.abs(arch_x - x))]))[0]
+            out.append(np.abs((line @ T[:3, :3].T + T[:3, 3]) @ row[:3] + row[3]))
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("name", ["frontal", "inclined"])
+def test_merged_planes_lie_within_2cm_over_the_whole_arch(scenes, boom, name):
+    """The issue's 2 cm over the arch from foot to crown, not at one point: a plane tilted by half a
+    degree is 5 cm off at the crown of a 6 m arch. The normal comes from the scan's hits on the
+    arches pooled over every capture (each sees a piece of the ring), the offsets from the inner
+    flange's face. Measured here: 1.05 cm frontal (0.69 with the detector), 0.68 cm inclined; with
+    the mean of the captures' normals (rock seen from one side tilts each) and their offsets it
+    was 3.4 and 5.4 cm."""
+    cs, runs = scenes[name]
+    areas, _ = merge_captures(runs["ours"])
+    err = _over_the_arch(name, cs, areas, boom)
+    assert len(areas) >= 2 and err.max() <= TOL["fusion_arch_plane_m"]
+    if name == "frontal":  # the production path too: the shipped detector's boxes
+        err = _over_the_arch(name, cs, merge_captures(_with_shipped_detector(cs, boom))[0], boom)
+        assert err.max() <= TOL["fusion_arch_plane_m"]
+
+
 def test_least_eigvec_matches_eigh():
     from perception.fusion.scan3d import least_eigvec
 

@@ -32,7 +32,8 @@ class ArchPlane:
 
     centre: a point on the plane, the middle of the observed edges [m]; samples: number of
     3-D edge points; from_arch: True where the depth came from LiDAR points on the arch
-    (False: from the rock beside it, less exact).
+    (False: from the rock beside it, less exact); hits: (M, 3) the scan's voxels on the arch
+    that placed it, where the scan did (``scan3d``), else None.
     """
 
     normal: np.ndarray
@@ -40,6 +41,7 @@ class ArchPlane:
     centre: np.ndarray
     samples: int
     from_arch: bool
+    hits: np.ndarray | None = None
 
     @property
     def row(self) -> np.ndarray:

@@ -1,12 +1,24 @@
 """Captures at several boom poses into one ``SprayArea`` per bay.
 
 Arch planes of every capture (already in one frame, ``base_link``) are grouped by their
-position along the mean arch normal: planes closer than ``merge_gap`` are one arch. A group's
-plane has the weighted mean normal of all arches (they stand parallel) through the weighted
-mean of its centres (weight: edge samples; planes whose depth came from the rock, not the
-arch, count 5 %). Arches are numbered along the normal (oriented toward +x of the frame),
-and bay k lies between arch groups k and k + 1: its points are those of every observation of
-that bay, voxel-averaged.
+position along the mean arch normal: planes closer than ``merge_gap`` are one arch. All
+groups share one normal (the arches stand parallel): where the scan placed arches by their
+hits (``ArchPlane.hits``, the inner flange's face), the least direction of those hits pooled
+over every capture, arch by arch (``_pooled_normal``: each capture sees a piece of the ring,
+all of them together its whole span); else the weighted mean of the captures' normals. A
+group's offset along it is the weighted mean of its observations' (weight: samples; planes
+whose depth came from the rock, not the arch, and, in a group the scan placed, planes it did
+not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles. An
+end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
+capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``).
+Arches are numbered along the normal (oriented toward +x of the frame), and bay k lies
+between arch groups k and k + 1: its points are those of every observation of that bay,
+voxel-averaged.
+
+Measured on the simulated scenes (frontal seeds 11-13, inclined 11 and 13, the default), the
+merged planes' largest distance from the true arch over its whole design line: 0.7-1.6 cm
+frontal, 1.0 / 3.3 cm inclined, 1.3 cm default; with the mean of the captures' normals and
+their planes' offsets it was 3.0-6.4, 7.4 / 18.2 and 5.5 cm (bench/perceive.py).
 """
 
 from __future__ import annotations
@@ -22,6 +34,11 @@ from perception.fusion.voxel import voxel_merge
 __all__ = ["merge_captures"]
 
 ROCK_DEPTH_WEIGHT = 0.05
+OFFSET_TAIL = 0.02
+POOLED_MIN_HITS = 50
+POOLED_MAX_RATIO = 0.1
+POOLED_MAX_TURN_DEG = 3.0
+NEXT_TOL = 0.1
 
 
 def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
@@ -51,7 +68,18 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         if k and s_all[o] - s_all[order[k - 1]] > merge_gap:
             g += 1
         group[o] = g
-    planes = [np.r_[n_mean, -np.average(s_all[group == gi], weights=w_all[group == gi])] for gi in range(g + 1)]
+    n_fit = _pooled_normal(obs, group, n_mean)
+    placed = np.array([p.hits is not None for _, _, p in obs])
+    placed_g = [bool(placed[group == gi].any()) for gi in range(g + 1)]
+    if n_fit is not None:
+        n_mean = n_fit
+        s_all = np.array([_offset(p, n_mean) for _, _, p in obs])
+        # where the scan placed an arch by its hits, other observations of it count little
+        w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
+    offsets = np.array([np.average(s_all[group == gi], weights=w_all[group == gi]) for gi in range(g + 1)])
+    if n_fit is not None:
+        offsets = _beyond_by_spacing(offsets, placed_g)
+    planes = [np.r_[n_mean, -t] for t in offsets]
     where = {(r, j): group[k] for k, (r, j, _) in enumerate(obs)}
     bays: dict[int, list] = {}
     for r, res in enumerate(results):
@@ -80,3 +108,73 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         areas.append(SprayArea(k, P, N, (xs[0], xs[1]), np.array([pl, pr]), score, frame))
     reason = None if areas else "arch planes found, but no bay between two adjacent ones"
     return areas, reason
+
+
+
+def _pooled_normal(obs, group: np.ndarray, n_mean: np.ndarray) -> np.ndarray | None:
+    """The arches' common normal from the scan's hits on them, pooled over every capture.
+
+    One capture sees a piece of each arch's ring, whose hits (a slab 0.15 m thick, 0.2 m deep)
+    pin the normal only with the rock normals' help, and the rock seen from one side tilts it
+    by 0.2-0.8 deg (5 cm at the crown of a 6 m arch). Pooled over the captures, an arch's hits
+    span its ring from foot over the crown: the least direction of their scatter is its
+    normal. Each arch (group) counts alike (scatter over its trace). None when fewer than
+    ``POOLED_MIN_HITS`` hits of any arch are pooled, when the least direction is not clearly
+    least (its eigenvalue over the next above ``POOLED_MAX_RATIO``: a straight piece of
+    wall), or when it turns more than ``POOLED_MAX_TURN_DEG`` from the captures' mean.
+    """
+    A = np.zeros((3, 3))
+    for gi in np.unique(group):
+        H = [p.hits for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi and p.hits is not None]
+        P = np.concatenate(H) if H else np.zeros((0, 3))
+        if len(P) < POOLED_MIN_HITS:
+            continue
+        d = P - P.mean(axis=0)
+        S = d.T @ d
+        A += S / np.trace(S)
+    if not A.any():
+        return None
+    w, v = np.linalg.eigh(A)
+    if w[0] > POOLED_MAX_RATIO * w[1]:
+        return None
+    n = v[:, 0] if v[:, 0] @ n_mean >= 0 else -v[:, 0]
+    if np.degrees(np.arccos(min(1.0, float(n @ n_mean)))) > POOLED_MAX_TURN_DEG:
+        return None
+    return n
+
+
+def _offset(p, n: np.ndarray) -> float:
+    """A capture's plane's offset along the common normal n (n . x on it).
+
+    Midway between its hits' ``OFFSET_TAIL`` and 1 - ``OFFSET_TAIL`` quantiles along n (the
+    inner flange's face spans the flange's width evenly); without hits, n . its centre.
+    """
+    if p.hits is not None and len(p.hits) >= 10:
+        q0, q1 = np.quantile(p.hits @ n, [OFFSET_TAIL, 1 - OFFSET_TAIL])
+        return float(0.5 * (q0 + q1))
+    return float(n @ p.centre)
+
+
+
+
+def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:
+    """Arches at the ends that no scan placed by its hits, one spacing beyond the placed ones.
+
+    A capture sees the arch beyond its outermost ones cut by the image border and the rings
+    only on its near side face; it places that arch one spacing (its own, measured on its
+    pieces of arch) beyond. Merged, the spacing of the arches placed by their hits over every
+    capture is surer. Kept where the captures put it more than ``NEXT_TOL`` [m] from there
+    (not one spacing beyond) or where fewer than two adjacent arches were placed.
+    """
+    idx = [i for i, ok in enumerate(placed) if ok]
+    gaps = [offsets[b] - offsets[a] for a, b in zip(idx[:-1], idx[1:], strict=True) if b == a + 1]
+    if not gaps:
+        return offsets
+    spacing = float(np.median(gaps))
+    out = offsets.copy()
+    for end, nxt in ((idx[-1], idx[-1] + 1), (idx[0], idx[0] - 1)):
+        if 0 <= nxt < len(out) and not placed[nxt]:
+            t = offsets[end] + np.sign(nxt - end) * spacing
+            if abs(out[nxt] - t) < NEXT_TOL:
+                out[nxt] = t
+    return out

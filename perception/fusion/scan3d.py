@@ -82,7 +82,9 @@ class ScanConfig:
     beyond (rock bumps at the edge of the reference do not); reject_unsupported, min_support,
     min_rock: the support check of step 4 (hits at a first plane, and voxels of flush rock
     within ``slab`` of it; true arches show 50-650 hits in the simulated inclined scenes, the
-    detector's false ones 5-22).
+    detector's false ones 5-22); hit_band: the scan points kept with each arch's plane
+    (``ArchPlane.hits``, for ``merge_captures``) are those of hit voxels standing within this
+    of the hits' 95 % height: the inner flange's face.
     """
 
     exclude: float = 0.25
@@ -107,6 +109,7 @@ class ScanConfig:
     reject_unsupported: bool = True
     min_rock: int = 100
     min_support: int = 30
+    hit_band: float = 0.12
 
 
 @dataclass(frozen=True)
@@ -135,6 +138,7 @@ class ScanArches:
     from_arch: np.ndarray
     grid_offsets: np.ndarray | None = None
     rejected: tuple[int, ...] = ()
+    hit_points: dict | None = None
 
     def plane(self, k: int) -> ArchPlane | None:
         """Arch k's plane, its centre the mean of the scan's voxels near it (None if unknown)."""
@@ -145,7 +149,9 @@ class ScanArches:
         tg = self.grid @ n if self.grid_offsets is None else self.grid_offsets
         P = self.grid[np.abs(tg - t) < 0.1]
         mean = P.mean(axis=0) if len(P) else n * t
-        return ArchPlane(n.copy(), -float(t), mean + n * (t - mean @ n), int(self.samples[k]), bool(self.from_arch[k]))
+        hp = (self.hit_points or {}).get(k)
+        return ArchPlane(n.copy(), -float(t), mean + n * (t - mean @ n), int(self.samples[k]), bool(self.from_arch[k]),
+                         None if hp is None else hp.copy())
 
 
 def least_eigvec(A: np.ndarray) -> np.ndarray:
@@ -504,4 +510,19 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                         else planes[k].samples) for k in range(len(t_arch))])
     from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
                                           and planes[k].from_arch) for k in range(len(t_arch))])
-    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv, tuple(int(k) for k in rejected))
+    return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv, tuple(int(k) for k in rejected),
+                      {k: _raw_hits(pts, inv, len(V), sel, h, cfg.hit_band) for k, sel in found.items() if k in order})
+
+
+def _raw_hits(pts: np.ndarray, inv: np.ndarray, nv: int, sel: np.ndarray, h: np.ndarray, band: float) -> np.ndarray:
+    """The scan points of hit voxels ``sel`` standing within ``band`` of the hits' 95 % height.
+
+    Those are the inner flange's face, which spans the flange's width evenly; lower hits (the
+    web's and the flanges' side faces, the outer flange) are the sensor's side of the arch
+    only and pull a centre toward the sensor (measured: +-0.6-0.9 cm at 1-2 m either side).
+    """
+    hs = h[sel]
+    top = sel[hs > np.quantile(hs, 0.95) - band]
+    m = np.zeros(nv, bool)
+    m[top] = True
+    return pts[m[inv]]
