@@ -511,18 +511,21 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     from_arch = np.array([hits[k] > 0 or (k < len(planes) and planes[k] is not None and hits[k] == 0
                                           and planes[k].from_arch) for k in range(len(t_arch))])
     return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv, tuple(int(k) for k in rejected),
-                      {k: _raw_hits(pts, inv, len(V), sel, h, cfg.hit_band) for k, sel in found.items() if k in order})
+                      _raw_hits(pts, inv, len(V), {k: sel for k, sel in found.items() if k in order}, h,
+                                cfg.hit_band))
 
 
-def _raw_hits(pts: np.ndarray, inv: np.ndarray, nv: int, sel: np.ndarray, h: np.ndarray, band: float) -> np.ndarray:
-    """The scan points of hit voxels ``sel`` standing within ``band`` of the hits' 95 % height.
+def _raw_hits(pts: np.ndarray, inv: np.ndarray, nv: int, found: dict, h: np.ndarray, band: float) -> dict:
+    """Per arch, the scan points of its hit voxels standing within ``band`` of their 95 % height.
 
     Those are the inner flange's face, which spans the flange's width evenly; lower hits (the
     web's and the flanges' side faces, the outer flange) are the sensor's side of the arch
-    only and pull a centre toward the sensor (measured: +-0.6-0.9 cm at 1-2 m either side).
+    only and pull a centre toward the sensor (measured: 0.6-0.9 cm at 1 m either side of it).
+    One gather over the scan for all arches.
     """
-    hs = h[sel]
-    top = sel[hs > np.quantile(hs, 0.95) - band]
-    m = np.zeros(nv, bool)
-    m[top] = True
-    return pts[m[inv]]
+    lab = np.full(nv, -1, dtype=np.int32)
+    for k, sel in found.items():
+        hs = h[sel]
+        lab[sel[hs > np.quantile(hs, 0.95) - band]] = k
+    per_point = lab[inv]
+    return {k: pts[per_point == k] for k in found}
