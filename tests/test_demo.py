@@ -46,10 +46,14 @@ def test_demo_writes_every_file(run_dir):
     areas = json.loads((run_dir / "spray_areas.json").read_text())
     assert areas["frame"] == "base_link" and len(areas["areas"]) == 3  # all 3 bays
     # the lining before any touch-up: the target, 90 % of each bay within +-10 % (measured
-    # 91.9 %, 98.9 %, 90.9 %; 90.0 %, 96.6 %, 89.1 % before the feet beside the arches took
-    # full-length lines where the embed passes miss them)
+    # 90.1 %, 99.0 %, 90.2 % with seam_embed_factor 1.1; 92.9 / 99.1 / 93.1 % at 1.4, whose plan
+    # missed the efficiency below)
     cov = json.loads((run_dir / "coverage.json").read_text())
     assert [b["within_10pct"] >= 0.9 for b in cov["bays"]] == [True] * 3, cov["bays"]
+    # issue 7's spray efficiency per bay on the default scene, at least 0.90 (measured 0.905 /
+    # 0.949 / 0.901; 0.893 / 0.949 / 0.891 at seam_embed_factor 1.4), and issue 8's for the job
+    assert [b["efficiency"] >= 0.9 for b in m["plan"]["bays"]] == [True] * 3, m["plan"]["bays"]
+    assert cov["efficiency"] >= 0.9
     assert sum(b["area_m2"] for b in cov["bays"]) == pytest.approx(3 * cov["bays"][1]["area_m2"], rel=1e-6)
     html = (run_dir / "report.html").read_text()
     assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
