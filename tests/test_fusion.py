@@ -395,3 +395,29 @@ def test_inclined_with_the_shipped_detector(scenes, boom):
     for a in areas:
         for x in a.arch_x:
             assert np.min(np.abs(arch_x - x)) <= 0.035  # 3.0 cm measured; was 132 cm
+
+
+def test_pooled_normal_needs_hits_that_span_the_ring():
+    """The merge's common normal from the arches' hits: a ring's points pin it; a straight piece of
+    wall (hits along one line) does not, and the captures' mean normal is kept."""
+    from perception.fusion.arch_plane import ArchPlane
+    from perception.fusion.merge import _pooled_normal
+
+    rng = np.random.default_rng(5)
+    tilt = np.array([1.0, 0.003, 0.002]) / np.linalg.norm([1.0, 0.003, 0.002])
+    a = np.linspace(0.2, np.pi - 0.2, 4000)
+    ring = np.c_[rng.uniform(-0.075, 0.075, 4000), 5 * np.cos(a), 5 * np.sin(a)]
+    u = np.cross([0.0, 0.0, 1.0], tilt)
+    u /= np.linalg.norm(u)
+    v = np.cross(tilt, u)  # (tilt, u, v): the tilted plane's normal and axes
+
+    def arch(x0, yz):  # hits of an arch at x0 in the plane whose normal is ``tilt``
+        return ArchPlane(tilt, -x0, tilt * x0, len(yz), True, tilt * x0 + np.outer(yz[:, 0], tilt)
+                         + np.outer(yz[:, 1], u) + np.outer(yz[:, 2], v))
+
+    obs = [(0, 0, arch(10.0, ring)), (0, 1, arch(11.0, ring[::-1]))]
+    n = _pooled_normal(obs, np.array([0, 1]), np.array([1.0, 0.0, 0.0]))
+    assert n is not None and np.degrees(np.arccos(min(1.0, n @ tilt))) < 0.1  # 0.2 deg tilt found
+    line = np.c_[rng.uniform(-0.075, 0.075, 400), np.zeros(400), np.linspace(0, 3, 400)]  # a straight wall
+    obs = [(0, 0, arch(10.0, line)), (0, 1, arch(11.0, line))]
+    assert _pooled_normal(obs, np.array([0, 1]), np.array([1.0, 0.0, 0.0])) is None
