@@ -71,7 +71,7 @@ class SprayParams:
     spray_turnarounds: bool = True
     embed_arches: bool = True
     embed_speed: float = 0.3
-    seam_embed_factor: float = 1.1
+    seam_embed_factor: float = 1.15
     max_lean_deg: float = 45.0
     sample_step: float = 0.02
     smoothing: float = 0.1

@@ -355,14 +355,9 @@ def _embed_missed(s: float, missed: list[float] | None, spacing: float, s_range:
 def _unobserved(area: SprayArea, surf, ax: tuple[float, float], params: SprayParams, area_m2: float,
                 cell: float = 0.1) -> tuple[float, tuple]:
     """Area [m^2] of the bay whose surface no point measures, and its z range (``BayReport``)."""
-    xs = np.arange(ax[0] - params.overrun + 0.5 * cell, ax[1] + params.overrun, cell)
-    ss = np.arange(surf.s_range[0] + 0.5 * cell, surf.s_range[1], cell)
-    if not len(xs) or not len(ss):
-        return 0.0, ()
-    X, S = np.meshgrid(xs, ss, indexing="ij")
-    P, _ = surf.sample(X.ravel(), S.ravel(), max(params.sigma_ref, 2 * params.sample_step))
-    n = cKDTree(area.points).query_ball_point(P, 2 * params.sigma_ref, return_length=True)
-    none = n < 3
+    from planner.rescan import unobserved_cells
+
+    P, _, none = unobserved_cells(area, surf, ax, params, cell)
     if not none.any():
         return 0.0, ()
     z = P[none, 2]

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 
 from kinematics.errors import SprayplanError
+
+RESCAN_MATCH_M = 0.1  # a bay perceived again is the same bay when both arch planes lie this close
 
 __all__ = ["run_demo", "rock_surface", "touch_up_areas"]
 
@@ -140,6 +142,19 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     if not areas:
         raise SprayplanError(f"perception found no spray area in {capture_dir}: "
                              f"{perception_stats.get('reason', 'see the debug output')}")
+    # Parts of a bay no scan point measures would be planned on a bridged guess (the far bay's
+    # crown of the default scene: the default sweep's rings barely reach it). Look again: one
+    # more capture aimed at each such patch, then perceive every capture again.
+    from planner.rescan import unobserved_views
+
+    patches = unobserved_views(areas, params)
+    if patches:
+        caps, areas, perception_stats = st.run("rescan", _rescan, scene, robot, caps, areas, patches,
+                                               capture_dir, detector, perception_stats)
+        perception_stats["quality"] = _perception_quality(areas, caps.truth, T_base_world)
+        if not areas:
+            raise SprayplanError(f"perception found no spray area in {capture_dir} after the rescan: "
+                                 f"{perception_stats.get('reason', 'see the debug output')}")
     write_json_atomic(out / "spray_areas.json", areas_to_json(areas))
 
     # The captures' LiDAR points in base_link, through each capture's forward kinematics: the
@@ -274,6 +289,45 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     metrics["stages_s"] = st.times
     write_json_atomic(out / "metrics.json", _finite(metrics))
     return metrics
+
+
+def _rescan(scene, robot, caps, areas, patches, capture_dir: Path, detector, stats: dict):
+    """One more capture aimed at each unmeasured patch (``planner.rescan``), then perceive again.
+
+    The capture folder is simulated again with the extra poses appended (the first captures are
+    the same: each capture's noise is seeded by its index) and every capture is perceived.
+    Returns (captures, areas, perception stats).
+    """
+    import sim
+    from kinematics.ik import NozzleIK
+    from perception.fusion.folder import perceive_folder
+    from planner.rescan import view_pose
+    from sprayplan.progress import progress
+
+    ik = NozzleIK(robot)
+    joints = [np.asarray(q, float) for q in caps.joints]
+    extra, record = [], []
+    for p in patches:
+        q = view_pose(p, ik, joints[-1] if not extra else extra[-1])
+        record.append({**p.as_dict(), "joints": None if q is None else [round(float(v), 6) for v in q]})
+        if q is not None:
+            extra.append(q)
+    info = {"patches": record, "captures_before": len(joints), "captures": len(joints) + len(extra)}
+    if not extra:
+        stats["rescan"] = {**info, "note": "no boom pose sees the unmeasured patches"}
+        return caps, areas, stats
+    board = scene.calibration.joints or [joints[len(joints) // 2]]  # the calibration captures stay
+    scene2 = scene.replace(**{"rig.scan_joints": [[float(v) for v in q] for q in joints + extra],
+                              "calibration.joints": [[float(v) for v in q] for q in board]})
+    caps2 = sim.simulate(scene2, capture_dir, progress=progress, world=sim.SimWorld(scene2, robot=robot))
+    areas2, stats2 = perceive_folder(capture_dir, robot, detector=detector, progress=progress)
+    # the look is for the bays already found: a bay it adds beyond them (an arch the new view
+    # sees past the job's last, or takes a rock bump for) is not this job's
+    kept = [a for a in areas2 if any(np.allclose(a.arch_x, b.arch_x, atol=RESCAN_MATCH_M) for b in areas)]
+    info["bays_dropped"] = len(areas2) - len(kept)
+    stats2["rescan"] = info
+    return caps2, [replace(a, id=b.id) for a in kept for b in areas
+                   if np.allclose(a.arch_x, b.arch_x, atol=RESCAN_MATCH_M)], stats2
 
 
 def _safety_interlock(scene, capture_dir: Path, out: Path, robot, traj) -> dict:

@@ -402,3 +402,30 @@ def test_a_bay_partly_unscanned_reports_what_was_planned_on_no_data(boom, bay, p
     assert 1.9 < rep.unobserved_m2 < 3.0, rep.unobserved_m2
     assert rep.unobserved_z[0] > 6.0 and rep.unobserved_z[1] < 8.5  # the crown
     assert rep.as_dict()["unobserved_z"] == list(rep.unobserved_z)
+
+
+def test_an_unscanned_patch_gets_a_view_that_looks_at_it(boom, bay):
+    """Before planning, the rig can look again where no point measures a bay: the patch, its
+    middle and normal, and a boom pose that aims the nozzle (camera and LiDAR beside it) at it."""
+    import dataclasses
+
+    from kinematics.ik import NozzleIK
+    from planner.rescan import unobserved_views, view_pose
+
+    assert unobserved_views([bay]) == []  # the whole bay is scanned
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    s_mid = 0.5 * (surf.s_range[0] + surf.s_range[1])
+    keep = np.abs(surf.s_of_point - s_mid) > 1.5  # a crown patch 3 m along the profile
+    holed = dataclasses.replace(bay, points=bay.points[keep], normals=bay.normals[keep])
+    (patch,) = unobserved_views([holed])
+    assert patch.area_id == bay.id and 1.9 < patch.area_m2 < 3.0  # as the plan's report counts it
+    assert patch.z_range[0] > 6.0
+    # its middle is the crown's middle: the hole's points' nearest are 1.5 m away along the profile
+    hole = bay.points[~keep]
+    assert np.min(np.linalg.norm(hole - patch.centre, axis=1)) < 0.15
+    assert patch.normal[2] < -0.95  # out of the rock, down from the crown
+    q = view_pose(patch, NozzleIK(boom))
+    assert q is not None
+    T = boom.T_base_frame(q)  # the nozzle (the tool), spraying along its z
+    assert np.linalg.norm(T[:3, 3] - (patch.centre + 3.0 * patch.normal)) < 1e-3  # 3 m off it
+    assert T[:3, 2] @ -patch.normal > 0.999  # looking at it
