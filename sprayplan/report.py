@@ -195,6 +195,17 @@ def build_report(run_dir: str | Path) -> str:
     parts.append("<h2>Reachability</h2>" + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
                                                        "leaned beyond the angle limit",
                                                        "planned on no scan data m2", "suggestion"]))
+    rescan = metrics.get("perception", {}).get("rescan")
+    if rescan:
+        srows = [[v["area_id"], f"{v['area_m2']:.2f}", ", ".join(f"{c:.2f}" for c in v["centre"]),
+                  f"{v['z_range'][0]:.1f}-{v['z_range'][1]:.1f}",
+                  ", ".join(f"{q:.3f}" for q in v["joints"]) if v.get("joints") else "no pose reaches it"]
+                 for v in rescan.get("patches", [])]
+        parts.append("<h2>Looked again before planning</h2><p>parts of the bays no scan point measured; one "
+                     f"more capture aimed at each: {rescan.get('captures_before')} captures, then "
+                     f"{rescan.get('captures')}; bays the new views added (not this job's): "
+                     f"{rescan.get('bays_dropped', 0)}</p>"
+                     + _table(srows, ["bay", "unmeasured m2", "centre (base_link) m", "z m", "view joints"]))
     # perception quality and closed loop
     parts.append("<h2>Perception against simulator truth</h2><pre>"
                  + html.escape(json.dumps(metrics.get("perception", {}), indent=1)[:4000]) + "</pre>")

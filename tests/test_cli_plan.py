@@ -62,3 +62,27 @@ def test_plan_bad_input(tmp_path):
     assert r.returncode == 2 and "max_lean_deg" in r.stderr
     r = sprayplan("verify", bad)
     assert r.returncode == 2 and "trajectory" in r.stderr
+
+
+def test_plan_names_the_pose_that_rescans_what_no_point_measures(tmp_path):
+    """A bay with a crown patch missing from its scan: the plan says where, and which boom pose
+    looks at it (the joints are in the report for the rig to drive to)."""
+    import dataclasses
+
+    import numpy as np
+
+    from planner import fit_surface
+
+    bay = synth_bay(11.075, 11.925)
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    keep = np.abs(surf.s_of_point - 0.5 * (surf.s_range[0] + surf.s_range[1])) > 1.5
+    holed = dataclasses.replace(bay, points=bay.points[keep], normals=bay.normals[keep])
+    areas = tmp_path / "spray_areas.json"
+    areas.write_text(json.dumps(areas_to_json([holed])))
+    out = tmp_path / "trajectory.json"
+    r = sprayplan("plan", areas, "--out", out)
+    assert r.returncode in (0, 1), r.stderr
+    assert "planned on no scan data" in r.stdout and "rescan bay 0:" in r.stdout and "joints [" in r.stdout
+    (view,) = json.loads((tmp_path / "trajectory_report.json").read_text())["rescan_views"]
+    assert view["area_id"] == 0 and 1.9 < view["area_m2"] < 3.0 and len(view["joints"]) == 5
+    assert view["z_range"][0] > 6.0  # the crown

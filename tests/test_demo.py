@@ -65,6 +65,7 @@ def test_demo_writes_every_file(run_dir):
     assert sum(b["area_m2"] for b in cov["bays"]) == pytest.approx(3 * cov["bays"][1]["area_m2"], rel=1e-6)
     html = (run_dir / "report.html").read_text()
     assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
+    assert "Looked again before planning" in html  # the rescan's patches and view joints
 
 
 def _dh_nozzle(q):

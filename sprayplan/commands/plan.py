@@ -160,9 +160,11 @@ def run(args: argparse.Namespace) -> int:
     nrm = np.concatenate([a.normals for a in areas])
     rep = verify(result.trajectory, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
                  keep_off=params.keep_off, geometry_stride=2)
+    views = _rescan_views(areas, robot, params)
     write_json_atomic(args.out, result.trajectory.to_json(), compact=True)
     report = {"plan_time_s": round(t_plan, 3), "total_time_s": result.total_time_s,
               "efficiency": round(result.efficiency, 4), "bays": [b.as_dict() for b in result.bays],
+              "rescan_views": views,
               "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst},
               "spray": params.as_dict()}
     report_path = args.out.with_name(args.out.stem + "_report.json")
@@ -180,6 +182,28 @@ def run(args: argparse.Namespace) -> int:
             z0, z1 = b.unobserved_z
             print(f"      bay {b.area_id}: {b.unobserved_m2:.2f} m2 at z {z0:.1f}-{z1:.1f} m planned on no scan data "
                   "(the surface bridged there): scan it from another pose to check")
+    for v in views:
+        c = ", ".join(f"{x:.2f}" for x in v["centre"])
+        where = (f"joints [{', '.join(f'{q:.3f}' for q in v['joints'])}] aim the tool 3 m or nearer off it"
+                 if v["joints"] is not None else "no pose of this robot aims the tool at it")
+        print(f"      rescan bay {v['area_id']}: {v['area_m2']:.2f} m2 unmeasured around ({c}); {where}")
     print(rep.summary())
     print(f"wrote {args.out} and {report_path}")
     return 0 if rep.ok else 1
+
+
+def _rescan_views(areas, robot, params) -> list[dict]:
+    """Per unmeasured patch of 0.5 m^2 or more (``planner.rescan``): where, and the joints that look at it."""
+    from kinematics.ik import NozzleIK
+    from planner.rescan import unobserved_views, view_pose
+
+    patches = unobserved_views(areas, params)
+    if not patches:
+        return []
+    ik = NozzleIK(robot)
+    out, q0 = [], None
+    for p in patches:
+        q = view_pose(p, ik, q0)
+        q0 = q if q is not None else q0
+        out.append({**p.as_dict(), "joints": None if q is None else [round(float(v), 6) for v in q]})
+    return out
