@@ -421,3 +421,17 @@ def test_pooled_normal_needs_hits_that_span_the_ring():
     line = np.c_[rng.uniform(-0.075, 0.075, 400), np.zeros(400), np.linspace(0, 3, 400)]  # a straight wall
     obs = [(0, 0, arch(10.0, line)), (0, 1, arch(11.0, line))]
     assert _pooled_normal(obs, np.array([0, 1]), np.array([1.0, 0.0, 0.0])) is None
+
+
+def test_an_end_arch_off_the_regular_spacing_on_rock_depth_only_is_dropped():
+    """Arches stand at a regular spacing: an end arch 1.4 spacings past the last, whose every plane
+    took its depth from the rock (an image's box on rock; inclined seed 14 had one), goes with its
+    bay; one the arches placed, or one at the spacing, stays."""
+    from perception.fusion.merge import _regular_ends
+
+    offs = np.array([9.0, 10.0, 11.0, 12.0, 13.4])
+    assert _regular_ends(offs, [False, False, False, False, True]) == [True, True, True, True, False]
+    assert _regular_ends(offs, [False] * 5) == [True] * 5  # the arch itself placed it: kept
+    assert _regular_ends(np.array([9.0, 10.0, 11.0, 12.0, 13.0]), [True] * 5) == [True] * 5
+    assert _regular_ends(np.array([8.4, 9.0, 10.0, 11.0]), [True, False, False, False])[0] is False  # 0.6 m short
+    assert _regular_ends(np.array([9.0, 10.0, 11.4]), [True, False, True]) == [True] * 3  # two gaps: no median

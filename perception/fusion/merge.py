@@ -10,7 +10,9 @@ group's offset along it is the weighted mean of its observations' (weight: sampl
 whose depth came from the rock, not the arch, and, in a group the scan placed, planes it did
 not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles. An
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
-capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``).
+capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``); an end
+arch off the regular spacing by more than a quarter, whose every plane took its depth from
+the rock, is dropped with its bay (``_regular_ends``).
 Arches are numbered along the normal (oriented toward +x of the frame), and bay k lies
 between arch groups k and k + 1: its points are those of every observation of that bay,
 voxel-averaged.
@@ -39,6 +41,7 @@ POOLED_MIN_HITS = 50
 POOLED_MAX_RATIO = 0.1
 POOLED_MAX_TURN_DEG = 3.0
 NEXT_TOL = 0.1
+MAX_END_GAP_DEV = 0.25
 
 
 def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
@@ -79,8 +82,10 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     offsets = np.array([np.average(s_all[group == gi], weights=w_all[group == gi]) for gi in range(g + 1)])
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g)
+    weak = [not any(p.from_arch for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi) for gi in range(g + 1)]
+    keep_g = _regular_ends(offsets, weak)
     planes = [np.r_[n_mean, -t] for t in offsets]
-    where = {(r, j): group[k] for k, (r, j, _) in enumerate(obs)}
+    where = {(r, j): group[k] for k, (r, j, _) in enumerate(obs) if keep_g[group[k]]}
     bays: dict[int, list] = {}
     for r, res in enumerate(results):
         for b in res.bays:
@@ -178,3 +183,24 @@ def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:
             if abs(out[nxt] - t) < NEXT_TOL:
                 out[nxt] = t
     return out
+
+
+def _regular_ends(offsets: np.ndarray, weak: list[bool]) -> list[bool]:
+    """Which arch groups to keep: not an end arch that breaks the arches' regular spacing on weak evidence.
+
+    Arches stand at a regular spacing. An arch at either end whose gap to its neighbour differs
+    from the median gap by more than ``MAX_END_GAP_DEV`` of it, and whose every observation has
+    its depth from the rock, not from the arch (``from_arch`` False: an image's box on rock, its
+    plane from the edges at the rock's depth), is dropped with its bay (measured: inclined seed
+    14, one capture's such arch 1.39 m past the last, 10 samples, a bay of rock 1.4 m long). It
+    needs three gaps or more (the median must not be the gap itself).
+    """
+    keep = [True] * len(offsets)
+    gaps = np.diff(offsets)
+    if len(gaps) < 3:
+        return keep
+    med = float(np.median(gaps))
+    for end, gap in ((0, gaps[0]), (len(offsets) - 1, gaps[-1])):
+        if weak[end] and abs(gap - med) > MAX_END_GAP_DEV * med:
+            keep[end] = False
+    return keep
