@@ -435,3 +435,32 @@ def test_an_end_arch_off_the_regular_spacing_on_rock_depth_only_is_dropped():
     assert _regular_ends(np.array([9.0, 10.0, 11.0, 12.0, 13.0]), [True] * 5) == [True] * 5
     assert _regular_ends(np.array([8.4, 9.0, 10.0, 11.0]), [True, False, False, False])[0] is False  # 0.6 m short
     assert _regular_ends(np.array([9.0, 10.0, 11.4]), [True, False, True]) == [True] * 3  # two gaps: no median
+
+
+def test_an_arch_placed_beyond_the_images_by_too_few_captures_is_dropped():
+    from perception.fusion.merge import _confirmed_ends
+
+    seen = [{0, 3}, set(range(9)), set(range(10)), set(range(10)), {5, 6, 7, 8, 9}, {5, 9}]
+    # circular scene: an arch before the first, placed by 2 of the 9 captures that saw its
+    # neighbour (a bump of rough rock), and one past the last, by 2 of 5: both dropped
+    assert _confirmed_ends(seen, [True, False, False, False, False, True]) == [False] + [True] * 4 + [False]
+    # the default scene's far arch: 4 of the 5 captures place it
+    assert _confirmed_ends([set(range(5))] * 3 + [{0, 1, 3, 4}], [False, False, False, True]) == [True] * 4
+    # an arch the images show (not placed beyond them) is never dropped by this
+    assert _confirmed_ends(seen, [False] * 6) == [True] * 6
+
+
+def test_rough_rock_makes_no_arch_beyond_the_real_ones(boom):
+    """The circular scene's rough rock stands out one spacing before its first arch in two of its
+    ten captures, and its far end in two more: those arches (placed beyond the images, confirmed
+    by a few hits) made 5 merged bays for its 3. Now the 3, each plane within 2 cm of its arch."""
+    import sim
+
+    scene = sim.load_scene("sim/scenes/circular.yaml")
+    cs = sim.simulate(scene)
+    res = _with_shipped_detector(cs, boom)
+    areas, _ = merge_captures(res)
+    arch_x = np.array([a["x"] for a in cs.truth["arches"]])  # rig at the world origin: base = world
+    assert len(areas) == 3
+    for a in areas:
+        assert np.abs(np.sort(arch_x)[:, None] - np.asarray(a.arch_x)[None]).min(axis=0).max() < 0.02

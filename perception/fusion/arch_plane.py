@@ -33,7 +33,8 @@ class ArchPlane:
     centre: a point on the plane, the middle of the observed edges [m]; samples: number of
     3-D edge points; from_arch: True where the depth came from LiDAR points on the arch
     (False: from the rock beside it, less exact); hits: (M, 3) the scan's voxels on the arch
-    that placed it, where the scan did (``scan3d``), else None.
+    that placed it, where the scan did (``scan3d``), else None; beyond: an arch the scan placed
+    one spacing beyond the image's outermost, confirmed by a few hits only (``scan3d`` step 6).
     """
 
     normal: np.ndarray
@@ -42,6 +43,7 @@ class ArchPlane:
     samples: int
     from_arch: bool
     hits: np.ndarray | None = None
+    beyond: bool = False
 
     @property
     def row(self) -> np.ndarray:

@@ -12,7 +12,9 @@ not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % 
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
 capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``); an end
 arch off the regular spacing by more than a quarter, whose every plane took its depth from
-the rock, is dropped with its bay (``_regular_ends``).
+the rock, is dropped with its bay (``_regular_ends``), and so is an end arch every capture
+placed beyond its image's arches (``ArchPlane.beyond``) when fewer than half the captures that
+saw its neighbour placed it (``_confirmed_ends``: rough rock standing out one spacing beyond).
 Arches are numbered along the normal (oriented toward +x of the frame), and bay k lies
 between arch groups k and k + 1: its points are those of every observation of that bay,
 voxel-averaged.
@@ -42,6 +44,7 @@ POOLED_MAX_RATIO = 0.1
 POOLED_MAX_TURN_DEG = 3.0
 NEXT_TOL = 0.1
 MAX_END_GAP_DEV = 0.25
+MIN_END_CONFIRM = 0.5
 
 
 def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
@@ -83,7 +86,9 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g)
     weak = [not any(p.from_arch for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi) for gi in range(g + 1)]
-    keep_g = _regular_ends(offsets, weak)
+    seen_by = [{r for (r, _, _), gk in zip(obs, group, strict=True) if gk == gi} for gi in range(g + 1)]
+    beyond = [all(p.beyond for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi) for gi in range(g + 1)]
+    keep_g = [a and b for a, b in zip(_regular_ends(offsets, weak), _confirmed_ends(seen_by, beyond), strict=True)]
     planes = [np.r_[n_mean, -t] for t in offsets]
     where = {(r, j): group[k] for k, (r, j, _) in enumerate(obs) if keep_g[group[k]]}
     bays: dict[int, list] = {}
@@ -202,5 +207,25 @@ def _regular_ends(offsets: np.ndarray, weak: list[bool]) -> list[bool]:
     med = float(np.median(gaps))
     for end, gap in ((0, gaps[0]), (len(offsets) - 1, gaps[-1])):
         if weak[end] and abs(gap - med) > MAX_END_GAP_DEV * med:
+            keep[end] = False
+    return keep
+
+
+def _confirmed_ends(seen_by: list[set], beyond: list[bool]) -> list[bool]:
+    """Which arch groups to keep: not an end arch placed beyond the images that too few captures confirm.
+
+    A capture places an arch one spacing beyond its outermost where a few hits stand out of the
+    rock there (the camera saw that arch cut by its border, ``ArchPlane.beyond``); on rough rock
+    the hits can be a bump. An end arch whose every plane is such is kept only if at least
+    ``MIN_END_CONFIRM`` of the captures that saw its neighbour placed it too. Measured on the
+    simulated scenes: true such arches 4 or 5 of 5 captures (default, frontal seeds 11-15),
+    false ones 1 or 2 of 5 (large_overbreak seeds 7, 3, 4; circular seeds 3, 4) and 2 of 9
+    (circular's default seed).
+    """
+    keep = [True] * len(seen_by)
+    if len(seen_by) < 3:
+        return keep
+    for end, nb in ((0, 1), (len(seen_by) - 1, len(seen_by) - 2)):
+        if beyond[end] and len(seen_by[end]) < MIN_END_CONFIRM * len(seen_by[nb]):
             keep[end] = False
     return keep
