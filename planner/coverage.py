@@ -63,13 +63,15 @@ class Coverage:
 
     @property
     def efficiency(self) -> float:
-        """Sum of the sprayed bays' lower bounds over the total trajectory time.
+        """Sum of the bays' lower bounds, each up to the spray time aimed into it, over the total time.
 
-        A bay counts when the spray time aimed into it reaches half its lower bound: a bay the
-        job did not spray (only the overspray of its neighbours reaches it) would otherwise be
-        credited with time the job never spent.
+        A bay is credited its lower bound, or the spray time aimed into it where that is less: a
+        bay the job did not spray (only the overspray of its neighbours reaches it) gets nothing,
+        and one it sprayed part of gets that part. So the figure never exceeds 1 (the demo on the
+        dusty scene, one perceived bay across two true ones, read 1.14 when a bay counted whole
+        from half its bound).
         """
-        lb = sum(b.lower_bound_s for b in self.bays if b.spray_time_s >= 0.5 * b.lower_bound_s)
+        lb = sum(min(b.lower_bound_s, b.spray_time_s) for b in self.bays)
         return lb / max(self.total_time_s, 1e-9)
 
     def to_json(self) -> dict:

@@ -101,3 +101,18 @@ def test_bay_share_counts_a_boundary_point_half_in_each_bay():
     assert a[x == 1.0] == 0.5 and b[x == 1.0] == 0.5 and a[x == 0.0] == 0.5
     # neighbouring bays tile the surface: no point counted twice
     assert np.all(a + b <= 1.0) and (a + b).sum() == pytest.approx(len(x) - 1)
+
+
+def test_efficiency_credits_a_bay_no_more_than_the_time_aimed_into_it():
+    """One perceived bay across two true ones (the dusty scene's demo): the job's spray time split
+    between them must not credit both bays' whole bounds (it read 1.14 when a bay counted whole
+    from half its bound); an unsprayed bay gets nothing."""
+    from planner.coverage import BayCoverage, Coverage
+
+    def bay(i, t):
+        return BayCoverage(i, (i, i + 1.0), 21.2, 0.05, 0.0, 0.1, 0.1, t, 849.5)
+
+    cov = Coverage(np.zeros(3), (bay(0, 440.8), bay(1, 866.8), bay(2, 0.0)), 0.1, 1487.06)
+    assert cov.efficiency == pytest.approx((440.8 + 849.5) / 1487.06) and cov.efficiency <= 1.0
+    full = Coverage(np.zeros(3), (bay(0, 922.2), bay(1, 874.5)), 0.1, 1900.0)
+    assert full.efficiency == pytest.approx(2 * 849.5 / 1900.0)  # sprayed bays: their whole bounds
