@@ -27,6 +27,8 @@ from planner.surface import ProfileSurface, fit_surface
 __all__ = ["UnobservedPatch", "unobserved_cells", "unobserved_views", "view_pose"]
 
 VIEW_STANDOFFS = (3.0, 2.5, 2.0)  # [m] the default sweep's, nearest last
+FOOT_GAP = 0.8  # [m] a profile ending this far above the floor leaves a wall below it unmeasured
+MAX_REACH_DOWN = 2.0  # [m] how far below the profile's end a view of the wall below aims
 
 
 @dataclass(frozen=True)
@@ -78,10 +80,12 @@ def unobserved_views(areas: Sequence[SprayArea], params: SprayParams | None = No
 
     params = params or SprayParams()
     out = []
+    floor = min(float(np.percentile(a.points[:, 2], 1)) for a in areas) if areas else 0.0
     for a in areas:
         surf = fit_surface(a.points, a.normals, a.arch_planes)
         c0, c1 = _arch_coordinates(a, surf)
         ax = (c0 + params.overrun, c1 - params.overrun)
+        out += _short_walls(a, surf, ax, floor, min_m2)
         P, N, none = unobserved_cells(a, surf, ax, params, cell)
         if not none.any():
             continue
@@ -97,6 +101,40 @@ def unobserved_views(areas: Sequence[SprayArea], params: SprayParams | None = No
             out.append(UnobservedPatch(int(a.id), m2, Pu[m][i].copy(), Nu[m][i] / np.linalg.norm(Nu[m][i]),
                                        (round(float(z.min()), 2), round(float(z.max()), 2))))
     return sorted(out, key=lambda p: -p.area_m2)
+
+
+def _short_walls(area: SprayArea, surf: ProfileSurface, ax: tuple[float, float], floor: float,
+                 min_m2: float) -> list[UnobservedPatch]:
+    """Patches below a profile that ends on a wall above the floor (the view saw its upper part only).
+
+    The profile of a bay runs from one wall's foot over the crown to the other's; where an end
+    stands more than ``FOOT_GAP`` above ``floor`` (the lowest points of the job's bays), the wall
+    below it is unmeasured, and neither the plan's ``unobserved_m2`` (inside the profile only)
+    nor its lines reach it. Walls below the springline stand about vertical: the patch's middle
+    lies below the end, halfway down to the floor (at most ``MAX_REACH_DOWN``), its normal the
+    end's, made horizontal.
+    """
+    out = []
+    x = np.array([0.5 * (ax[0] + ax[1])])
+    for k, inward in ((0, 1.0), (1, -1.0)):
+        s_end = surf.s_range[k]
+        (E,), (N,) = surf.sample(x, np.array([s_end]), 0.15)
+        drop = float(E[2] - floor)
+        if drop <= FOOT_GAP:
+            continue
+        (E_in,), _ = surf.sample(x, np.array([s_end + inward * 0.2]), 0.15)
+        t = E - E_in
+        t /= max(np.linalg.norm(t), 1e-9)
+        if t[2] > -0.3:  # the profile does not head down there (a crown cut short): not a wall
+            continue
+        m2 = drop * (ax[1] - ax[0])
+        h = np.array([N[0], N[1], 0.0])  # walls below the springline stand about vertical
+        if m2 < min_m2 or np.linalg.norm(h) < 0.5:
+            continue
+        centre = E - np.array([0.0, 0.0, min(0.5 * drop, MAX_REACH_DOWN)])
+        out.append(UnobservedPatch(int(area.id), float(m2), centre, h / np.linalg.norm(h),
+                                   (round(floor, 2), round(float(E[2]), 2))))
+    return out
 
 
 def view_pose(patch: UnobservedPatch, ik, q0: np.ndarray | None = None,

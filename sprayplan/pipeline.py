@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -321,13 +321,12 @@ def _rescan(scene, robot, caps, areas, patches, capture_dir: Path, detector, sta
                               "calibration.joints": [[float(v) for v in q] for q in board]})
     caps2 = sim.simulate(scene2, capture_dir, progress=progress, world=sim.SimWorld(scene2, robot=robot))
     areas2, stats2 = perceive_folder(capture_dir, robot, detector=detector, progress=progress)
-    # the look is for the bays already found: a bay it adds beyond them (an arch the new view
-    # sees past the job's last, or takes a rock bump for) is not this job's
-    kept = [a for a in areas2 if any(np.allclose(a.arch_x, b.arch_x, atol=RESCAN_MATCH_M) for b in areas)]
-    info["bays_dropped"] = len(areas2) - len(kept)
+    # a bay the new views add (one the first captures did not see) is kept: the merge's rules
+    # drop arches that too few captures confirm
+    info["bays_added"] = sum(not any(np.allclose(a.arch_x, b.arch_x, atol=RESCAN_MATCH_M) for b in areas)
+                             for a in areas2)
     stats2["rescan"] = info
-    return caps2, [replace(a, id=b.id) for a in kept for b in areas
-                   if np.allclose(a.arch_x, b.arch_x, atol=RESCAN_MATCH_M)], stats2
+    return caps2, areas2, stats2
 
 
 def _safety_interlock(scene, capture_dir: Path, out: Path, robot, traj) -> dict:

@@ -203,8 +203,8 @@ def build_report(run_dir: str | Path) -> str:
                  for v in rescan.get("patches", [])]
         parts.append("<h2>Looked again before planning</h2><p>parts of the bays no scan point measured; one "
                      f"more capture aimed at each: {rescan.get('captures_before')} captures, then "
-                     f"{rescan.get('captures')}; bays the new views added (not this job's): "
-                     f"{rescan.get('bays_dropped', 0)}</p>"
+                     f"{rescan.get('captures')}; bays the new views added: "
+                     f"{rescan.get('bays_added', 0)}</p>"
                      + _table(srows, ["bay", "unmeasured m2", "centre (base_link) m", "z m", "view joints"]))
     # perception quality and closed loop
     parts.append("<h2>Perception against simulator truth</h2><pre>"

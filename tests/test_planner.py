@@ -429,3 +429,22 @@ def test_an_unscanned_patch_gets_a_view_that_looks_at_it(boom, bay):
     T = boom.T_base_frame(q)  # the nozzle (the tool), spraying along its z
     assert np.linalg.norm(T[:3, 3] - (patch.centre + 3.0 * patch.normal)) < 1e-3  # 3 m off it
     assert T[:3, 2] @ -patch.normal > 0.999  # looking at it
+
+
+def test_a_wall_the_scan_saw_only_above_its_foot_gets_a_view(boom, bay):
+    """An oblique view sees one wall's upper part only (the inclined scene's first bay ended its
+    profile 4.3 m up the wall): the plan's lines stop there and nothing inside the profile is
+    unmeasured, so the wall below is a patch of its own, aimed at halfway down."""
+    import dataclasses
+
+    from kinematics.ik import NozzleIK
+    from planner.rescan import unobserved_views, view_pose
+
+    cut = (bay.points[:, 1] < 0) & (bay.points[:, 2] < 3.0)  # the y < 0 wall below 3 m
+    short = dataclasses.replace(bay, points=bay.points[~cut], normals=bay.normals[~cut])
+    (patch,) = unobserved_views([short, bay])  # the intact bay gives the floor's level
+    assert patch.area_id == bay.id and patch.centre[1] < 0
+    assert patch.z_range[1] > 2.7 and patch.z_range[0] < 0.5
+    assert 0.5 < patch.centre[2] < 2.5 and abs(patch.normal[2]) < 1e-9 and patch.normal[1] > 0.9
+    assert 2.0 < patch.area_m2 < 3.5  # about 3 m of wall, the bay's 0.85 m wide
+    assert view_pose(patch, NozzleIK(boom)) is not None
