@@ -560,26 +560,39 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         first_seg = len(segments)
         safe = _safe_pose(ik, surf, _ax)
         skipped_pts, skipped_nrm = [], []
-        failed_sides: set[bool] = set()  # sides of the apex (s <= apex) whose embed pass failed
-        lost_s: dict[bool, list[float]] = {}  # per side, profile positions an embed pass missed
+        # per (side of the apex: s <= apex, arch end: 0 at the low x, 1 at the high), the embed
+        # passes that failed, and the profile positions the others missed
+        failed_sides: set[tuple[bool, int]] = set()
+        lost_s: dict[tuple[bool, int], list[float]] = {}
         use = [p for p in passes if p.kind != "fallback"]
         fallback: dict | None = None  # full-length first-layer lines, made when an embed pass fails
         queue = list(use)
         while queue:
             sp = queue.pop(0)
-            full_line = sp.kind == "line" and sp.layer == 0 and (
-                (sp.s <= surf.s_apex) in failed_sides
-                or _embed_missed(sp.s, lost_s.get(sp.s <= surf.s_apex), line_pitch, surf.s_range, params.sample_step))
-            if full_line and raster is raster_passes and fallback is None:
+            ends: list[int] = []  # the arch ends where this first-layer line takes over the embed strip
+            if sp.kind == "line" and sp.layer == 0:
+                side = sp.s <= surf.s_apex
+                ends = [e for e in (0, 1) if (side, e) in failed_sides
+                        or _embed_missed(sp.s, lost_s.get((side, e)), line_pitch, surf.s_range, params.sample_step)]
+            if ends and raster is raster_passes and fallback is None:
                 fallback = {round(p.s, 6): p for p in raster(area.id, surf, _ax, params.replace(embed_arches=False),
                                                              line_ends[area.id]) if p.kind == "line" and p.layer == 0}
-            if full_line and fallback and round(sp.s, 6) in fallback:
-                # that side's embed pass failed (or missed this line's part of the profile, as at
-                # a foot it cannot reach): its first-layer lines run full length instead
-                f = fallback.pop(round(sp.s, 6))
-                forward = np.dot(sp.surface[-1] - sp.surface[0], f.surface[-1] - f.surface[0]) > 0
-                sp = SprayPass(f.area_id, "line", 0, f.surface if forward else f.surface[::-1].copy(),
-                               f.normals if forward else f.normals[::-1].copy(), f.speed, f.s)
+            if ends and fallback and round(sp.s, 6) in fallback:
+                # the embed pass at that arch failed (or missed this line's part of the profile,
+                # as at a foot it cannot reach): the line runs on to that arch, and keeps leaving
+                # the strip at the other to its embed pass (measured: running both ends on made
+                # the inclined demo's shared arch 112-115 mm thick, with one pass lost at the other)
+                f = fallback[round(sp.s, 6)]
+                xf, xs = f.surface @ surf.axis, sp.surface @ surf.axis
+                keep = np.ones(len(xf), bool)
+                if 0 not in ends:
+                    keep &= xf >= xs.min() - 1e-9
+                if 1 not in ends:
+                    keep &= xf <= xs.max() + 1e-9
+                P_f, N_f = f.surface[keep], f.normals[keep]
+                forward = np.dot(sp.surface[-1] - sp.surface[0], P_f[-1] - P_f[0]) > 0
+                sp = SprayPass(f.area_id, "line", 0, P_f if forward else P_f[::-1].copy(),
+                               N_f if forward else N_f[::-1].copy(), f.speed, f.s)
             best = None
             base_tilts = [_EMBED_LEAN * m_a] if sp.kind == "embed" else tilts + leans
             for tilt in base_tilts:
@@ -693,11 +706,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             if sp.kind == "embed" and not mask.all():
                 _, near = cKDTree(surf.points).query(sp.surface)
                 s_pass = surf.s_of_point[near]
-                side = bool(np.median(s_pass) <= surf.s_apex)
+                key = (bool(np.median(s_pass) <= surf.s_apex),
+                       int(np.median(sp.surface @ surf.axis) > 0.5 * (_ax[0] + _ax[1])))
                 if mask.mean() < 0.8:  # most of an embed pass is lost
-                    failed_sides.add(side)
+                    failed_sides.add(key)
                 else:
-                    lost_s.setdefault(side, []).extend(s_pass[~mask].tolist())
+                    lost_s.setdefault(key, []).extend(s_pass[~mask].tolist())
             if not mask.all():
                 miss = ~mask
                 pts = sp.surface[miss]

@@ -46,12 +46,12 @@ def test_demo_writes_every_file(run_dir):
     areas = json.loads((run_dir / "spray_areas.json").read_text())
     assert areas["frame"] == "base_link" and len(areas["areas"]) == 3  # all 3 bays
     # the lining before any touch-up: the target, 90 % of each bay within +-10 % (measured
-    # 90.4 %, 99.1 %, 91.2 % with seam_embed_factor 1.15; 92.9 / 99.1 / 93.1 % at 1.4, whose plan
+    # 90.5 %, 99.6 %, 91.1 % with seam_embed_factor 1.15; 92.9 / 99.1 / 93.1 % at 1.4, whose plan
     # missed the efficiency below)
     cov = json.loads((run_dir / "coverage.json").read_text())
     assert [b["within_10pct"] >= 0.9 for b in cov["bays"]] == [True] * 3, cov["bays"]
-    # issue 7's spray efficiency per bay on the default scene, at least 0.90 (measured 0.903 /
-    # 0.943 / 0.903; 0.893 / 0.949 / 0.891 at seam_embed_factor 1.4), and issue 8's for the job
+    # issue 7's spray efficiency per bay on the default scene, at least 0.90 (measured 0.910 /
+    # 0.946 / 0.906; 0.893 / 0.949 / 0.891 at seam_embed_factor 1.4), and issue 8's for the job
     assert [b["efficiency"] >= 0.9 for b in m["plan"]["bays"]] == [True] * 3, m["plan"]["bays"]
     assert cov["efficiency"] >= 0.9
     # the far bay's crown, which the default sweep's rings barely reach, was looked at again

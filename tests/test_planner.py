@@ -315,10 +315,12 @@ def test_feet_out_of_reach_lean_up_the_wall_and_the_verifier_judges_the_lean(boo
 
 
 def test_feet_the_embed_passes_miss_take_full_length_first_layer_lines(boom, bay, planned):
-    """The embed passes stop short of the floor (the nozzle would sit on it): the first layer's
-    lines there run from arch to arch instead of leaving the strips beside the arches to them.
-    (Before, those strips got the second layer only: on the demo the feet beside every arch
-    were 30-50 % thin.)"""
+    """The embed passes along the low-x arch stop short of the floor (the nozzle would sit on it):
+    the first layer's lines there run on to that arch instead of leaving the strip beside it to
+    them. (Before, those strips got the second layer only: on the demo the feet beside every arch
+    were 30-50 % thin.) At the other arch the embed passes reach the foot, and the lines keep
+    leaving its strip to them (running on there too doubled the layer: the inclined demo's
+    shared arch read 112-115 mm)."""
 
     def aims(seg):
         T = np.array([boom.T_base_frame(q) for q in seg.waypoints])
@@ -328,14 +330,18 @@ def test_feet_the_embed_passes_miss_take_full_length_first_layer_lines(boom, bay
     passes = [(s, aims(s)) for s in planned.segments if isinstance(s, PassSegment) and s.layer == 0]
     embeds = [h for s, h in passes if s.kind == "embed"]
     lines = [h for s, h in passes if s.kind == "line"]
+    x_mid = 0.5 * (bay.arch_x[0] + bay.arch_x[1])
     for side in (1, -1):
-        lowest_embed = min(h[:, 2].min() for h in embeds if np.sign(h[:, 1].mean()) == side)
-        assert lowest_embed > 0.0  # the case under test: the embed passes miss the very foot
+        low = [h for h in embeds if np.sign(h[:, 1].mean()) == side and h[:, 0].mean() < x_mid]
+        high = [h for h in embeds if np.sign(h[:, 1].mean()) == side and h[:, 0].mean() > x_mid]
+        assert min(h[:, 2].min() for h in low) > 0.1  # the case under test: they miss the very foot
+        assert min(h[:, 2].min() for h in high) < 0.05  # these reach it
         wall = [h for h in lines if np.sign(h[:, 1].mean()) == side]
         foot = min(wall, key=lambda h: h[:, 2].mean())
         mid = [h for h in wall if 2.0 < h[:, 2].mean() < 4.0]
-        assert np.ptp(foot[:, 0]) > 0.95 * span, (side, np.ptp(foot[:, 0]))
         assert mid and all(np.ptp(h[:, 0]) < 0.8 * span for h in mid)  # beside the embed strips
+        assert foot[:, 0].min() < bay.arch_x[0] + 1e-6, (side, foot[:, 0].min())  # on to the low arch
+        assert foot[:, 0].max() == pytest.approx(max(h[:, 0].max() for h in mid), abs=0.03)  # not the high
 
 
 def test_bad_leaned_intervals_and_lean_limits_are_refused(planned):
