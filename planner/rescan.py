@@ -24,7 +24,7 @@ from perception.fusion.clustering import euclidean_clusters
 from planner.params import SprayParams
 from planner.surface import ProfileSurface, fit_surface
 
-__all__ = ["UnobservedPatch", "unobserved_cells", "unobserved_views", "view_pose"]
+__all__ = ["UnobservedPatch", "unobserved_cells", "unobserved_views", "view_pose", "view_poses"]
 
 VIEW_STANDOFFS = (3.0, 2.5, 2.0)  # [m] the default sweep's, nearest last
 FOOT_GAP = 0.8  # [m] a profile ending this far above the floor leaves a wall below it unmeasured
@@ -151,3 +151,17 @@ def view_pose(patch: UnobservedPatch, ik, q0: np.ndarray | None = None,
         except Unreachable:
             continue
     return None
+
+
+def view_poses(patches: Sequence[UnobservedPatch], ik, q0: np.ndarray | None = None) -> list[dict]:
+    """Per patch, its ``as_dict`` with the ``joints`` that look at it (None where none reaches).
+
+    Each pose is warm-started from the last one found (from ``q0`` first), so a rig driving them
+    in order moves little between them. ``"q"`` holds the joint vector itself (not for JSON).
+    """
+    out = []
+    for p in patches:
+        q = view_pose(p, ik, q0)
+        q0 = q if q is not None else q0
+        out.append({**p.as_dict(), "joints": None if q is None else [round(float(v), 6) for v in q], "q": q})
+    return out

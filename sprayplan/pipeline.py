@@ -301,18 +301,14 @@ def _rescan(scene, robot, caps, areas, patches, capture_dir: Path, detector, sta
     import sim
     from kinematics.ik import NozzleIK
     from perception.fusion.folder import perceive_folder
-    from planner.rescan import view_pose
+    from planner.rescan import view_poses
     from sprayplan.progress import progress
 
-    ik = NozzleIK(robot)
     joints = [np.asarray(q, float) for q in caps.joints]
-    extra, record = [], []
-    for p in patches:
-        q = view_pose(p, ik, joints[-1] if not extra else extra[-1])
-        record.append({**p.as_dict(), "joints": None if q is None else [round(float(v), 6) for v in q]})
-        if q is not None:
-            extra.append(q)
-    info = {"patches": record, "captures_before": len(joints), "captures": len(joints) + len(extra)}
+    views = view_poses(patches, NozzleIK(robot), joints[-1])
+    extra = [v.pop("q") for v in views]
+    extra = [q for q in extra if q is not None]
+    info = {"patches": views, "captures_before": len(joints), "captures": len(joints) + len(extra)}
     if not extra:
         stats["rescan"] = {**info, "note": "no boom pose sees the unmeasured patches"}
         return caps, areas, stats

@@ -416,11 +416,11 @@ def test_pooled_normal_needs_hits_that_span_the_ring():
                          + np.outer(yz[:, 1], u) + np.outer(yz[:, 2], v))
 
     obs = [(0, 0, arch(10.0, ring)), (0, 1, arch(11.0, ring[::-1]))]
-    n = _pooled_normal(obs, np.array([0, 1]), np.array([1.0, 0.0, 0.0]))
+    n = _pooled_normal([[(0, p)] for _, _, p in obs], np.array([1.0, 0.0, 0.0]))
     assert n is not None and np.degrees(np.arccos(min(1.0, n @ tilt))) < 0.1  # 0.2 deg tilt found
     line = np.c_[rng.uniform(-0.075, 0.075, 400), np.zeros(400), np.linspace(0, 3, 400)]  # a straight wall
     obs = [(0, 0, arch(10.0, line)), (0, 1, arch(11.0, line))]
-    assert _pooled_normal(obs, np.array([0, 1]), np.array([1.0, 0.0, 0.0])) is None
+    assert _pooled_normal([[(0, p)] for _, _, p in obs], np.array([1.0, 0.0, 0.0])) is None
 
 
 def test_an_end_arch_off_the_regular_spacing_on_rock_depth_only_is_dropped():
@@ -461,6 +461,6 @@ def test_rough_rock_makes_no_arch_beyond_the_real_ones(boom):
     res = _with_shipped_detector(cs, boom)
     areas, _ = merge_captures(res)
     arch_x = np.array([a["x"] for a in cs.truth["arches"]])  # rig at the world origin: base = world
-    assert len(areas) == 3
+    assert [a.id for a in areas] == [0, 1, 2]  # numbered from the first true arch
     for a in areas:
         assert np.abs(np.sort(arch_x)[:, None] - np.asarray(a.arch_x)[None]).min(axis=0).max() < 0.02

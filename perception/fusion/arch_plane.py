@@ -32,8 +32,8 @@ class ArchPlane:
 
     centre: a point on the plane, the middle of the observed edges [m]; samples: number of
     3-D edge points; from_arch: True where the depth came from LiDAR points on the arch
-    (False: from the rock beside it, less exact); hits: (M, 3) the scan's voxels on the arch
-    that placed it, where the scan did (``scan3d``), else None; beyond: an arch the scan placed
+    (False: from the rock beside it, less exact); hits: (M, 3) the scan points of the arch's
+    inner flange face that placed it, where the scan did (``scan3d``), else None; beyond: an arch the scan placed
     one spacing beyond the image's outermost, confirmed by a few hits only (``scan3d`` step 6).
     """
 

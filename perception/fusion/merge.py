@@ -74,7 +74,8 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         if k and s_all[o] - s_all[order[k - 1]] > merge_gap:
             g += 1
         group[o] = g
-    n_fit = _pooled_normal(obs, group, n_mean)
+    members = [[(r, p) for (r, _, p), gk in zip(obs, group, strict=True) if gk == gi] for gi in range(g + 1)]
+    n_fit = _pooled_normal(members, n_mean)
     placed = np.array([p.hits is not None for _, _, p in obs])
     placed_g = [bool(placed[group == gi].any()) for gi in range(g + 1)]
     if n_fit is not None:
@@ -85,12 +86,14 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     offsets = np.array([np.average(s_all[group == gi], weights=w_all[group == gi]) for gi in range(g + 1)])
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g)
-    weak = [not any(p.from_arch for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi) for gi in range(g + 1)]
-    seen_by = [{r for (r, _, _), gk in zip(obs, group, strict=True) if gk == gi} for gi in range(g + 1)]
-    beyond = [all(p.beyond for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi) for gi in range(g + 1)]
+    weak = [not any(p.from_arch for _, p in m) for m in members]
+    beyond = [all(p.beyond for _, p in m) for m in members]
+    seen_by = [{r for r, _ in m} for m in members]
     keep_g = [a and b for a, b in zip(_regular_ends(offsets, weak), _confirmed_ends(seen_by, beyond), strict=True)]
-    planes = [np.r_[n_mean, -t] for t in offsets]
-    where = {(r, j): group[k] for k, (r, j, _) in enumerate(obs) if keep_g[group[k]]}
+    # the arches kept, numbered again from the first (only end arches are ever dropped)
+    renum = np.cumsum(keep_g) - 1
+    planes = [np.r_[n_mean, -t] for t, kept in zip(offsets, keep_g, strict=True) if kept]
+    where = {(r, j): int(renum[group[k]]) for k, (r, j, _) in enumerate(obs) if keep_g[group[k]]}
     bays: dict[int, list] = {}
     for r, res in enumerate(results):
         for b in res.bays:
@@ -120,8 +123,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     return areas, reason
 
 
-
-def _pooled_normal(obs, group: np.ndarray, n_mean: np.ndarray) -> np.ndarray | None:
+def _pooled_normal(members: list[list], n_mean: np.ndarray) -> np.ndarray | None:
     """The arches' common normal from the scan's hits on them, pooled over every capture.
 
     One capture sees a piece of each arch's ring, whose hits (a slab 0.15 m thick, 0.2 m deep)
@@ -132,10 +134,11 @@ def _pooled_normal(obs, group: np.ndarray, n_mean: np.ndarray) -> np.ndarray | N
     ``POOLED_MIN_HITS`` hits of any arch are pooled, when the least direction is not clearly
     least (its eigenvalue over the next above ``POOLED_MAX_RATIO``: a straight piece of
     wall), or when it turns more than ``POOLED_MAX_TURN_DEG`` from the captures' mean.
+    members: per arch group, its (capture, ArchPlane) observations.
     """
     A = np.zeros((3, 3))
-    for gi in np.unique(group):
-        H = [p.hits for (_, _, p), gk in zip(obs, group, strict=True) if gk == gi and p.hits is not None]
+    for m in members:
+        H = [p.hits for _, p in m if p.hits is not None]
         P = np.concatenate(H) if H else np.zeros((0, 3))
         if len(P) < POOLED_MIN_HITS:
             continue
@@ -163,8 +166,6 @@ def _offset(p, n: np.ndarray) -> float:
         q0, q1 = np.quantile(p.hits @ n, [OFFSET_TAIL, 1 - OFFSET_TAIL])
         return float(0.5 * (q0 + q1))
     return float(n @ p.centre)
-
-
 
 
 def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:

@@ -195,15 +195,7 @@ def run(args: argparse.Namespace) -> int:
 def _rescan_views(areas, robot, params) -> list[dict]:
     """Per unmeasured patch of 0.5 m^2 or more (``planner.rescan``): where, and the joints that look at it."""
     from kinematics.ik import NozzleIK
-    from planner.rescan import unobserved_views, view_pose
+    from planner.rescan import unobserved_views, view_poses
 
     patches = unobserved_views(areas, params)
-    if not patches:
-        return []
-    ik = NozzleIK(robot)
-    out, q0 = [], None
-    for p in patches:
-        q = view_pose(p, ik, q0)
-        q0 = q if q is not None else q0
-        out.append({**p.as_dict(), "joints": None if q is None else [round(float(v), 6) for v in q]})
-    return out
+    return [{k: v for k, v in r.items() if k != "q"} for r in view_poses(patches, NozzleIK(robot))] if patches else []
