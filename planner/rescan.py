@@ -5,9 +5,11 @@ reports the bridged part (``BayReport.unobserved_m2``): there the nozzle follows
 9 cm off the rock on the demo's far crown, where no LiDAR ring of the default sweep reaches.
 Before planning, the rig can look again: ``unobserved_views`` finds each patch of a bay that no
 point measures (the cells of a 0.1 m grid in (x, s) whose footprint, 2 sigma_ref, holds fewer
-than 3 points; the same test as the report's), and ``view_pose`` solves the boom pose that puts
-the nozzle, and so the camera and LiDAR beside it, ``standoff`` off the patch's middle along its
-normal, as the default sweep does for the design line (sim.sensors.poses).
+than 3 points; the same test as the report's) and each wall a profile ends on above the floor
+(an oblique view saw its upper part only; the report's test, inside the profile, misses it),
+and ``view_pose`` solves the boom pose that puts the nozzle, and so the camera and LiDAR beside
+it, ``standoff`` off the patch's middle along its normal, as the default sweep does for the
+design line (sim.sensors.poses).
 """
 
 from __future__ import annotations
