@@ -44,7 +44,9 @@ def _plane_errors(areas, arches_x: np.ndarray, world) -> np.ndarray:
     T_base_world = np.linalg.inv(world.T_world_base)
     out = []
     for a in areas:
-        for plane, x in zip(a.arch_planes, a.arch_x, strict=True):
+        for plane in a.arch_planes:
+            # the true arch nearest a point of the plane, in the world (a rig off the origin)
+            x = (world.T_world_base @ np.r_[-plane[3] * plane[:3], 1.0])[0]
             xw = float(arches_x[np.argmin(np.abs(arches_x - x))])
             pts, _, _ = world.tunnel.design_line(0.2, x=xw)
             pb = pts @ T_base_world[:3, :3].T + T_base_world[:3, 3]
@@ -119,15 +121,49 @@ def main() -> None:
                                     frame="base_link", config=cfg,
                                     **({"detector": detector} if detector else {"boxes": i.boxes}))
                    for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
-            o, p = pooled_scores(cs, res)
-            areas, _ = merge_captures(res)
-            ax = np.array([a["x"] for a in cs.truth["arches"]])
-            err = [abs(x - ax[np.argmin(np.abs(ax - x))]) * 100 for a in areas for x in a.arch_x]
-            over = _plane_errors(areas, ax, world) * 100
-            print(f"  {vname:24s} overlap {o:.3f}  precision {p:.3f}  bays {len(areas)}  arch_x err "
-                  + (f"median {np.median(err):.1f} max {np.max(err):.1f}" if err else "-")
-                  + (f"; over the arch: median {np.median(over):.1f} max {np.max(over):.1f}"
-                     if len(over) else ""))
+            _ablation_row(vname, cs, world, res, merge_captures(res)[0])
+            if vname == "ours (+ scan)":  # and each capture's bays again between the merged planes
+                again, areas = _second_pass(cs, res, robot, calib)
+                _ablation_row("ours, merged planes", cs, world, again, areas)
+    print("\ninclined scene, more unseen seeds (shipped detector): first selection -> between the merged planes")
+    for seed in (12, 13, 14, 15, 16):
+        scene = sim.load_scene("sim/scenes/inclined.yaml").replace(seed=seed)
+        world = sim.SimWorld(scene, robot=robot)
+        cs = sim.simulate(scene, world=world)
+        calib = _calib(cs)
+        res = [perceive_capture(s.points, i.image, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"),
+                                frame="base_link", **({"detector": detector} if detector else {"boxes": i.boxes}))
+               for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+        o, p = pooled_scores(cs, res)
+        t0 = time.perf_counter()
+        again, areas = _second_pass(cs, res, robot, calib)
+        ms = (time.perf_counter() - t0) / len(res) * 1e3
+        o2, p2 = pooled_scores(cs, again)
+        over = _plane_errors(areas, np.array([a["x"] for a in cs.truth["arches"]]), world) * 100
+        print(f"  seed {seed}: overlap {o:.3f} -> {o2:.3f}  precision {p:.3f} -> {p2:.3f}  bays {len(areas)}  "
+              f"merged planes over the arch: median {np.median(over):.1f} max {np.max(over):.1f} cm; "
+              f"second selection {ms:.0f} ms per capture")
+
+
+def _second_pass(cs, res, robot, calib):
+    """Each capture's bays selected again between the planes merged over every capture, and the areas."""
+    from perception.fusion import merge_captures, merge_reselected, merged_planes, reselect_capture
+
+    planes = merged_planes(merge_captures(res)[0])
+    again = [reselect_capture(s.points, r, planes, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"))
+             for s, r, q in zip(cs.scans, res, cs.joints, strict=True)]
+    return again, merge_reselected(again, planes)[0]
+
+
+def _ablation_row(vname, cs, world, res, areas) -> None:
+    o, p = pooled_scores(cs, res)
+    ax = np.array([a["x"] for a in cs.truth["arches"]])
+    err = [abs(x - ax[np.argmin(np.abs(ax - x))]) * 100 for a in areas for x in a.arch_x]
+    over = _plane_errors(areas, ax, world) * 100
+    print(f"  {vname:24s} overlap {o:.3f}  precision {p:.3f}  bays {len(areas)}  arch_x err "
+          + (f"median {np.median(err):.1f} max {np.max(err):.1f}" if err else "-")
+          + (f"; over the arch: median {np.median(over):.1f} max {np.max(over):.1f}"
+             if len(over) else ""))
 
 
 if __name__ == "__main__":

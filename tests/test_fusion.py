@@ -85,8 +85,8 @@ def test_ours_finds_each_bay_over_the_whole_profile(scenes):
 def test_inclined_overlap_and_precision(scenes):
     cs, runs = scenes["inclined"]
     overlap, precision = pooled_scores(cs, runs["lines"])
-    # issue 6 asks 0.90 overlap here; the image selection reaches about 0.84 (docs/fusion.md)
-    assert overlap >= TOL["fusion_inclined_overlap"] and precision >= TOL["fusion_inclined_precision"]
+    # issue 6 asks 0.90 overlap here; the image selection alone reaches about 0.84 (docs/fusion.md)
+    assert overlap >= 0.80 and precision >= TOL["fusion_inclined_precision"]
     # the refinement in the scan, trusted only where it confirms the image's planes, meets the
     # issue's inclined targets (0.97 / 0.97 here); the merged planes lie within 2.0 cm (the
     # issue's 2 cm, at its limit: the bound below leaves half a centimetre)
@@ -387,8 +387,10 @@ def test_inclined_with_the_shipped_detector(scenes, boom):
     cs, _ = scenes["inclined"]
     results = _with_shipped_detector(cs, boom)
     overlap, precision = pooled_scores(cs, results)
-    # the issue's 0.90 overlap is met here; its 0.95 precision not on every seed yet (docs/fusion.md)
     assert overlap >= 0.90 and precision >= 0.90  # before the scan's support check: 0.82 / 0.85
+    # each capture's bays again between the merged planes: the issue's targets (0.970 / 0.971)
+    o2, p2 = pooled_scores(cs, _second_pass(cs, results, boom)[1])
+    assert o2 >= TOL["fusion_inclined_overlap"] and p2 >= TOL["fusion_inclined_precision"]
     areas, _ = merge_captures(results)
     arch_x = np.array([a["x"] for a in cs.truth["arches"]])
     assert len(areas) >= 2
@@ -464,3 +466,90 @@ def test_rough_rock_makes_no_arch_beyond_the_real_ones(boom):
     assert [a.id for a in areas] == [0, 1, 2]  # numbered from the first true arch
     for a in areas:
         assert np.abs(np.sort(arch_x)[:, None] - np.asarray(a.arch_x)[None]).min(axis=0).max() < 0.02
+
+
+def _second_pass(cs, results, boom):
+    """Each capture's bays selected again between the planes merged over every capture."""
+    from perception.fusion import merge_reselected, merged_planes, reselect_capture
+
+    areas, _ = merge_captures(results)
+    planes = merged_planes(areas)
+    again = [reselect_capture(s.points, r, planes, _calib(cs), T_frame_lidar=boom.T_base_frame(q, "lidar"))
+             for s, r, q in zip(cs.scans, results, cs.joints, strict=True)]
+    return areas, again, merge_reselected(again, planes)[0]
+
+
+@pytest.mark.parametrize("seed", [12, 13, 14, 15, 16])
+def test_inclined_unseen_seeds_between_the_merged_planes(boom, seed):
+    """Oblique views, the production path (shipped detector), on five more unseen seeds. One
+    capture sees a piece of each ring; on a crown seen from below its own hits pin the arch
+    normal only to degrees (7.6 deg on seed 16), so its bays took in arch steel at one end and
+    left rock at the other: 0.64-0.97 overlap, 0.74-0.95 precision. Merged over the captures the
+    planes lie within 2 cm over the arch; each capture's bays selected again between them meet
+    the issue's inclined targets on every seed (measured: 0.966-0.978 overlap, 0.958-0.974
+    precision; the merged planes 0.7-2.6 cm off over the whole arch, the 2.6 cm on seed 14 at a
+    foot)."""
+    import sim
+
+    scene = sim.load_scene("sim/scenes/inclined.yaml").replace(seed=seed)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, world=world)
+    first = _with_shipped_detector(cs, boom)
+    areas, again, areas2 = _second_pass(cs, first, boom)
+    o1, p1 = pooled_scores(cs, first)
+    o2, p2 = pooled_scores(cs, again)
+    assert o2 >= TOL["fusion_inclined_overlap"] and p2 >= TOL["fusion_inclined_precision"], (o2, p2)
+    assert o2 >= o1 - 0.01 and p2 >= p1 - 0.01  # never worse than the first selection
+    assert len(areas2) == len(areas) >= 2
+    for a, b in zip(areas, areas2, strict=True):
+        assert np.array_equal(a.arch_planes, b.arch_planes) and len(b.points) > 0.9 * len(a.points)
+    T = np.linalg.inv(world.T_world_base)
+    arch_x = np.array([a["x"] for a in cs.truth["arches"]])
+    err = []
+    for a in areas2:
+        for row in a.arch_planes:
+            xw = (world.T_world_base @ np.r_[-row[3] * row[:3], 1.0])[0]  # a point of the plane, in the world
+            line = world.tunnel.design_line(0.2, x=float(arch_x[np.argmin(np.abs(arch_x - xw))]))[0]
+            err.append(np.abs((line @ T[:3, :3].T + T[:3, 3]) @ row[:3] + row[3]))
+    err = np.concatenate(err)
+    assert err.max() <= 0.03 and np.median(err) <= 0.015  # the issue's 2 cm: see docs/fusion.md per seed
+
+
+def test_hits_of_an_arch_off_the_other_captures_do_not_tilt_the_merged_normal():
+    """Four captures place an arch by its inner flange's hits; one of them took rock bumps at a
+    grazing angle for it, 0.22 m off (inclined seed 16's crown view). Left out of the pooled
+    normal and of the offset, the merged plane stays where the other three put it."""
+    from perception.fusion.arch_plane import ArchPlane
+    from perception.fusion.merge import _hits_off, _weighted_median
+    from perception.fusion.pipeline import BayObservation, CaptureResult
+
+    assert _weighted_median(np.array([3.0, 1.0, 2.0]), np.ones(3)) == 2.0
+    assert _weighted_median(np.array([1.0, 2.0]), np.ones(2)) == 1.5
+    assert _weighted_median(np.array([0.0, 10.0, 11.0]), np.array([5.0, 1.0, 1.0])) == 0.0
+    rng = np.random.default_rng(2)
+    a = np.linspace(0.3, np.pi - 0.3, 600)
+
+    def hits(x0, a_lo, a_hi, tilt=0.0):
+        m = (a >= a_lo) & (a <= a_hi)
+        y, z = 4.5 * np.cos(a[m]), 3.5 + 4.5 * np.sin(a[m])
+        return np.c_[x0 + tilt * z + rng.uniform(-0.075, 0.075, m.sum()), y, z]
+
+    def plane(h):
+        return ArchPlane(np.array([1.0, 0, 0]), -float(np.median(h[:, 0])), h.mean(axis=0), len(h), True, h)
+
+    pieces = [(0.3, 1.2), (1.0, 2.1), (1.9, 2.8), (1.2, 2.0)]
+    res = []
+    for k, (lo, hi) in enumerate(pieces):
+        h10 = hits(10.0, lo, hi)
+        h11 = hits(11.0, lo, hi) if k != 3 else hits(10.78, lo, hi, tilt=0.05)  # bumps, tilted
+        rock = np.c_[rng.uniform(10.2, 10.8, 200), rng.uniform(-4, 4, 200), np.full(200, 7.9)]
+        bay = BayObservation(0, 1, rock, np.tile([0.0, 0.0, -1.0], (200, 1)), np.arange(200), 200, 1.0)
+        res.append(CaptureResult("base_link", [], [plane(h10), plane(h11)], [bay], None, {}))
+    obs = [(r, j, p) for r, c in enumerate(res) for j, p in enumerate(c.planes)]
+    group = np.array([j for _, j, _ in obs])
+    off = _hits_off(obs, group, np.ones(len(obs), bool), np.array([1.0, 0, 0]))
+    assert off.tolist() == [False] * 7 + [True]
+    (area,), _ = merge_captures(res)
+    (three,), _ = merge_captures(res[:3])  # without the capture that took bumps for the arch
+    assert np.degrees(np.arccos(min(1.0, area.arch_planes[1][:3] @ three.arch_planes[1][:3]))) < 0.02
+    assert np.allclose(area.arch_planes[:, 3], three.arch_planes[:, 3], atol=0.002)

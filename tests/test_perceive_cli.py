@@ -54,7 +54,24 @@ def test_perceive_writes_areas_and_debug_images(capture, tmp_path, capsys):
     assert sorted(p.name for p in dbg.glob("*_perceive.png")) == [f"00{k}_perceive.png" for k in range(5)]
     stats = json.loads((dbg / "perceive_stats.json").read_text())
     assert len(stats["captures"]) == 5 and stats["areas"] == 3 and stats["stage_times_s"]["lines"] > 0
+    # each capture's bays selected again between the merged planes
+    assert stats["stage_times_s"]["reselect"] > 0
+    assert all(c["bays_between_merged_planes"] >= 2 for c in stats["captures"])
     assert "3 spray areas" in capsys.readouterr().out
+
+
+def test_the_second_selection_keeps_the_merged_planes(capture, boom):
+    from perception.fusion import FusionConfig, load_detections, perceive_folder
+
+    dets = load_detections(capture.parent / "truth_detections.json")
+    first, _ = perceive_folder(capture, boom, detections=dets, config=FusionConfig(reselect=False))
+    again, stats = perceive_folder(capture, boom, detections=dets)
+    assert [a.id for a in first] == [a.id for a in again] == [0, 1, 2]
+    for a, b in zip(first, again, strict=True):
+        assert a.arch_planes.tolist() == b.arch_planes.tolist()
+        assert len(b.points) >= 0.95 * len(a.points)  # the merged planes' bays, from every capture
+        lo, hi = b.arch_x
+        assert lo - 0.01 < b.points[:, 0].min() and b.points[:, 0].max() < hi + 0.01  # between the planes
 
 
 def test_nothing_found_is_an_empty_result_with_the_reason(capture, tmp_path, capsys):

@@ -54,7 +54,7 @@ TOL.update({  # safety (issue 9)
 TOL.update({  # fusion (issue 6): targets of the issue, where met
     "fusion_frontal_overlap": 0.95,
     "fusion_frontal_precision": 0.95,
-    "fusion_inclined_overlap": 0.80,  # the issue's target is 0.90; not met yet (docs/fusion.md)
+    "fusion_inclined_overlap": 0.90,
     "fusion_inclined_precision": 0.95,
     "fusion_arch_plane_m": 0.02,
 })

@@ -3,9 +3,9 @@
 from perception.fusion.arch_plane import ArchPlane, arch_scatter, common_normal, fit_arch_plane, flange_plane
 from perception.fusion.clustering import euclidean_clusters
 from perception.fusion.folder import load_detections, perceive_folder, read_captures
-from perception.fusion.merge import merge_captures
+from perception.fusion.merge import merge_captures, merge_reselected, merged_planes
 from perception.fusion.metrics import overlap_precision
-from perception.fusion.pipeline import BayObservation, CaptureResult, FusionConfig, perceive_capture
+from perception.fusion.pipeline import BayObservation, CaptureResult, FusionConfig, perceive_capture, reselect_capture
 from perception.fusion.projection import Projection, project_cloud
 from perception.fusion.voxel import voxel_merge
 
@@ -22,10 +22,13 @@ __all__ = [
     "flange_plane",
     "load_detections",
     "merge_captures",
+    "merge_reselected",
+    "merged_planes",
     "overlap_precision",
     "perceive_capture",
     "perceive_folder",
     "project_cloud",
     "read_captures",
+    "reselect_capture",
     "voxel_merge",
 ]

@@ -12,8 +12,8 @@ import numpy as np
 from kinematics.errors import BadInput
 from perception.area import SprayArea
 from perception.camera import load_calib
-from perception.fusion.merge import merge_captures
-from perception.fusion.pipeline import CaptureResult, FusionConfig, perceive_capture
+from perception.fusion.merge import merge_captures, merge_reselected, merged_planes
+from perception.fusion.pipeline import CaptureResult, FusionConfig, perceive_capture, reselect_capture
 from perception.io import load_cloud
 
 __all__ = ["load_detections", "perceive_folder", "read_captures"]
@@ -63,10 +63,14 @@ def perceive_folder(folder: str | Path, robot, detector=None,
     """Spray areas in the robot's base frame from every capture of ``folder``, and statistics.
 
     Boxes come from ``detector`` (perception.detection.ArchDetector) or, for images listed in
-    ``detections``, from there. The statistics hold per capture the counts, per-stage times [s]
-    and any reason for finding nothing, the total stage times, and ``reason`` when no area was
-    found; with ``keep_results`` also the ``CaptureResult`` records under ``results``.
+    ``detections``, from there. With ``config.reselect`` (the default) and two captures or more,
+    each capture's bays are then selected again in its scan between the merged arch planes
+    (``reselect_capture``) and the areas built from those. The statistics hold per capture the
+    counts, per-stage times [s] and any reason for finding nothing, the total stage times, and
+    ``reason`` when no area was found; with ``keep_results`` also the ``CaptureResult`` records
+    under ``results`` (the second selection's where there was one).
     """
+    cfg = config or FusionConfig()
     folder = Path(folder)
     if not folder.is_dir():
         raise BadInput(folder, "not a folder")
@@ -78,6 +82,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
         raise BadInput(folder, "no detector and no detections given")
     wrap = progress or (lambda it, total, label: it)
     results: list[CaptureResult] = []
+    scans: list[tuple[np.ndarray, np.ndarray]] = []  # (points, T_base_lidar) for the second selection
     per = []
     load_s = time.perf_counter() - t0
     for c in wrap(caps, len(caps), "perceive"):
@@ -102,6 +107,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
                                    frame=robot.base, config=config, source=str(c["image"]),
                                    calib_source=str(calib_path))
         results.append(res)
+        scans.append((cloud.points, T_base_lidar))
         proj = res.projection
         per.append({"id": c.get("id"), "image": c["image"], "points": len(cloud),
                     "in_image": 0 if proj is None else len(proj.index),
@@ -110,12 +116,24 @@ def perceive_folder(folder: str | Path, robot, detector=None,
                     "bay_points": [len(b.raw_index) for b in res.bays],
                     "reason": res.reason, "notes": res.notes, "times_s": res.times})
     t = time.perf_counter()
-    areas, reason = merge_captures(results, voxel=(config or FusionConfig()).voxel)
+    areas, reason = merge_captures(results, voxel=cfg.voxel)
     stages: dict[str, float] = {"load": load_s}
     for r in results:
         for k, v in r.times.items():
             stages[k] = stages.get(k, 0.0) + v
     stages["merge"] = time.perf_counter() - t
+    if cfg.reselect and areas and len(results) > 1:  # one capture: its planes are the merged ones
+        t = time.perf_counter()
+        planes = merged_planes(areas)
+        again = [reselect_capture(P, r, planes, calib, T_frame_lidar=T, config=cfg)
+                 for (P, T), r in zip(scans, results, strict=True)]
+        areas2, _ = merge_reselected(again, planes, voxel=cfg.voxel)
+        if areas2:
+            areas, results = areas2, again
+            for p, r in zip(per, again, strict=True):
+                p["bays_between_merged_planes"] = len(r.bays)
+                p["bay_points_between_merged_planes"] = [len(b.raw_index) for b in r.bays]
+        stages["reselect"] = time.perf_counter() - t
     stats = {"captures": per, "stage_times_s": stages, "areas": len(areas), "reason": reason}
     if keep_results:
         stats["results"] = results

@@ -35,7 +35,7 @@ from perception.area import SprayArea
 from perception.fusion.pipeline import CaptureResult
 from perception.fusion.voxel import voxel_merge
 
-__all__ = ["merge_captures"]
+__all__ = ["merge_captures", "merge_reselected", "merged_planes"]
 
 ROCK_DEPTH_WEIGHT = 0.05
 OFFSET_TAIL = 0.02
@@ -45,13 +45,14 @@ POOLED_MAX_TURN_DEG = 3.0
 NEXT_TOL = 0.1
 MAX_END_GAP_DEV = 0.25
 MIN_END_CONFIRM = 0.5
+HITS_AGREE = 0.06
 
 
 def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
                    voxel: float = 0.05) -> tuple[list[SprayArea], str | None]:
     """(areas ordered by bay id, reason when there are none)."""
     obs = [(r, j, p) for r, res in enumerate(results) for j, p in enumerate(res.planes) if p is not None
-           and any(j in (b.left, b.right) for b in res.bays)]
+           and (p.hits is not None or any(j in (b.left, b.right) for b in res.bays))]
     if not obs:
         reasons = [res.reason for res in results if res.reason]
         return [], "; ".join(reasons) if reasons else "no capture"
@@ -77,13 +78,23 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     members = [[(r, p) for (r, _, p), gk in zip(obs, group, strict=True) if gk == gi] for gi in range(g + 1)]
     n_fit = _pooled_normal(members, n_mean)
     placed = np.array([p.hits is not None for _, _, p in obs])
+    if n_fit is not None:
+        # A capture whose hits of an arch lie off the other captures' (rock bumps at grazing
+        # angles taken for the arch: inclined seed 16's crown view, 22 cm) tilts the pooled
+        # normal: it is left out of it, and its plane counts as one the scan did not place.
+        off = _hits_off(obs, group, placed, n_fit)
+        if off.any():
+            placed &= ~off
+            skip = {id(p) for (_, _, p), o in zip(obs, off, strict=True) if o}
+            n_again = _pooled_normal(members, n_mean, skip)
+            n_fit = n_fit if n_again is None else n_again
     placed_g = [bool(placed[group == gi].any()) for gi in range(g + 1)]
     if n_fit is not None:
         n_mean = n_fit
         s_all = np.array([_offset(p, n_mean) for _, _, p in obs])
         # where the scan placed an arch by its hits, other observations of it count little
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
-    offsets = np.array([np.average(s_all[group == gi], weights=w_all[group == gi]) for gi in range(g + 1)])
+    offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g)
     weak = [not any(p.from_arch for _, p in m) for m in members]
@@ -101,6 +112,39 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
             if gl is None or gr is None or abs(gr - gl) != 1:
                 continue
             bays.setdefault(min(gl, gr), []).append(b)
+    areas = _areas(bays, planes, frame, voxel)
+    reason = None if areas else "arch planes found, but no bay between two adjacent ones"
+    return areas, reason
+
+
+def merge_reselected(results: Sequence[CaptureResult], planes: np.ndarray, voxel: float = 0.05
+                     ) -> tuple[list[SprayArea], str | None]:
+    """Areas from captures whose bays were selected again between the merged ``planes`` (K, 4).
+
+    ``results`` are ``reselect_capture``'s: bay k of each lies between planes k and k + 1.
+    """
+    bays: dict[int, list] = {}
+    for res in results:
+        for b in res.bays:
+            bays.setdefault(b.left, []).append(b)
+    frame = results[0].frame if results else "base_link"
+    areas = _areas(bays, [np.asarray(p, dtype=float) for p in planes], frame, voxel)
+    return areas, None if areas else "no capture's scan shows a bay between the merged arch planes"
+
+
+def merged_planes(areas: Sequence[SprayArea]) -> np.ndarray:
+    """(K, 4) the arch planes of merged areas by arch number (bay k between rows k and k + 1; NaN: unknown)."""
+    rows: dict[int, np.ndarray] = {}
+    for a in areas:
+        rows[a.id], rows[a.id + 1] = a.arch_planes[0], a.arch_planes[1]
+    out = np.full((max(rows) + 1 if rows else 0, 4), np.nan)
+    for k, r in rows.items():
+        out[k] = r
+    return out
+
+
+def _areas(bays: dict[int, list], planes: list, frame: str, voxel: float) -> list[SprayArea]:
+    """One area per bay k: its observations' points voxel-averaged, between planes k and k + 1."""
     areas = []
     for k in sorted(bays):
         bs = bays[k]
@@ -119,11 +163,33 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         if not xs[0] < xs[1] or len(P) < 3:
             continue
         areas.append(SprayArea(k, P, N, (xs[0], xs[1]), np.array([pl, pr]), score, frame))
-    reason = None if areas else "arch planes found, but no bay between two adjacent ones"
-    return areas, reason
+    return areas
 
 
-def _pooled_normal(members: list[list], n_mean: np.ndarray) -> np.ndarray | None:
+def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
+    """The weighted median of ``x`` (midway where the weight splits exactly in two)."""
+    o = np.argsort(x)
+    x, c = x[o], np.cumsum(w[o])
+    half = 0.5 * c[-1]
+    k = int(np.searchsorted(c, half))
+    if np.isclose(c[k], half) and k + 1 < len(x):
+        return float(0.5 * (x[k] + x[k + 1]))
+    return float(x[k])
+
+
+def _hits_off(obs: list, group: np.ndarray, placed: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Which observations the scan placed lie more than ``HITS_AGREE`` [m] off their arch's weighted median."""
+    s = np.array([_offset(p, n) for _, _, p in obs])
+    w = np.array([p.samples for _, _, p in obs], dtype=float)
+    off = np.zeros(len(obs), bool)
+    for gi in np.unique(group):
+        m = (group == gi) & placed
+        if m.sum() >= 3:
+            off[m] = np.abs(s[m] - _weighted_median(s[m], w[m])) > HITS_AGREE
+    return off
+
+
+def _pooled_normal(members: list[list], n_mean: np.ndarray, skip: set | None = None) -> np.ndarray | None:
     """The arches' common normal from the scan's hits on them, pooled over every capture.
 
     One capture sees a piece of each arch's ring, whose hits (a slab 0.15 m thick, 0.2 m deep)
@@ -138,7 +204,7 @@ def _pooled_normal(members: list[list], n_mean: np.ndarray) -> np.ndarray | None
     """
     A = np.zeros((3, 3))
     for m in members:
-        H = [p.hits for _, p in m if p.hits is not None]
+        H = [p.hits for _, p in m if p.hits is not None and id(p) not in (skip or ())]
         P = np.concatenate(H) if H else np.zeros((0, 3))
         if len(P) < POOLED_MIN_HITS:
             continue

@@ -23,7 +23,7 @@ from perception.fusion.projection import Projection, project_cloud
 from perception.fusion.scan3d import ScanConfig, pca_normals, scan_arches, voxel_grid
 from perception.lines import ArchEdges, LineConfig, box_edges, refine_box
 
-__all__ = ["BayObservation", "CaptureResult", "FusionConfig", "perceive_capture"]
+__all__ = ["BayObservation", "CaptureResult", "FusionConfig", "perceive_capture", "reselect_capture"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,9 @@ class FusionConfig:
     scan: parameters of that refinement.
     max_up: bay points whose normal faces up (cosine to the frame's z above this) are the
         floor, not rock, and are dropped (frame z up: ``base_link``; only with ``refine_scan``).
+    reselect: several captures (``perceive_folder``): once their arch planes are merged, each
+        capture's bays are selected again in its scan between the merged planes
+        (``reselect_capture``), and the areas are built from those.
     """
 
     d_th: float = 0.3
@@ -86,6 +89,7 @@ class FusionConfig:
     refine_scan: bool = True
     scan: ScanConfig = field(default_factory=ScanConfig)
     max_up: float = 0.8
+    reselect: bool = True
 
     def validate(self) -> FusionConfig:
         """Raise ``BadInput`` unless every value is in range; returns self."""
@@ -522,3 +526,49 @@ def _with_normals(kept, cfg: FusionConfig, up: np.ndarray | None = None) -> list
         if ok.sum() >= 3:
             out.append((i, j, raw[rock[inv]], ncand, p[ok], n[ok]))
     return out
+
+
+def reselect_capture(points_lidar: np.ndarray, result: CaptureResult, planes: np.ndarray, calib: Calibration, *,
+                     T_frame_lidar: np.ndarray | None = None, config: FusionConfig | None = None) -> CaptureResult:
+    """One capture's bays selected again in its scan between arch planes merged over every capture.
+
+    A capture sees a piece of each ring, and on oblique views the normal its own hits give is
+    degrees off (the crown's inner flange face, 2 m of it, pins no direction about its own
+    length): its bays took in arch steel at one end and left rock at the other (inclined seed
+    16's crown view: 7.6 deg, 20 cm at 1.5 m). The merged planes are surer (their normal from
+    every capture's hits). ``planes``: (K, 4) rows ``[n, d]`` in the result's frame, in order
+    along n, arch k and k + 1 bounding bay k; the result keeps the capture's arches, projection
+    and times, its planes become the merged ones (k numbering them), and its bays are those of
+    the merged bays the scan shows, selected as ``scan_arches`` selects them (``fixed``). A
+    capture whose scan gives none keeps no bay.
+    """
+    cfg = (config or FusionConfig()).validate()
+    pts = np.asarray(points_lidar, dtype=float)
+    T = np.eye(4) if T_frame_lidar is None else np.asarray(T_frame_lidar, dtype=float)
+    R, tr = T[:3, :3], T[:3, 3]
+    Pl = np.asarray(planes, dtype=float).reshape(-1, 4)
+    # n . (R p + t) + d = 0  ->  (R^T n) . p + (n . t + d) = 0 in the scan's frame
+    n_l = Pl[:, :3] @ R
+    d_l = Pl[:, :3] @ tr + Pl[:, 3]
+    centre = pts.mean(axis=0) if len(pts) else np.zeros(3)
+    lidar_planes = [ArchPlane(n, float(d), centre - (n @ centre + d) * n, 1, True)
+                    if np.all(np.isfinite(np.r_[n, d])) else None for n, d in zip(n_l, d_l, strict=True)]
+    pairs = [(k, k + 1) for k in range(len(Pl) - 1) if lidar_planes[k] is not None and lidar_planes[k + 1] is not None]
+    bays = []
+    notes = list(result.notes)
+    if len(pts) and pairs:
+        up = R.T @ np.array([0.0, 0.0, 1.0]) if T_frame_lidar is not None else None
+        sa = scan_arches(pts, lidar_planes, pairs, cfg.scan, voxel=cfg.voxel,
+                         view=calib.T_lidar_camera[:3, 2], up=up, max_up=cfg.max_up, d_th=cfg.d_th,
+                         min_cluster_share=cfg.min_cluster_share, min_points=cfg.min_bay_points, fixed=True)
+        if isinstance(sa, str):
+            notes.append(f"bays between the merged planes not selected: {sa}")
+        else:
+            first = {b.left: b.score for b in result.bays}
+            for i, j, raw, ncand, p, n in sa.bays:
+                score = (np.mean(list(first.values())) if first else 0.5) * len(raw) / max(ncand, 1)
+                bays.append(BayObservation(i, j, p @ R.T + tr, n @ R.T, raw, ncand, float(np.clip(score, 0, 1))))
+    merged = [None if p is None else _transform_plane(p, T) for p in lidar_planes]
+    reason = None if bays else "no bay between the merged arch planes in this capture's scan"
+    return CaptureResult(result.frame, result.arches, merged, bays, result.projection, result.times, reason, notes,
+                         result.cpu_times)

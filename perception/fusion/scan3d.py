@@ -96,7 +96,7 @@ class ScanConfig:
     min_hits: int = 15
     margin: float = 0.03
     max_half_width: float = 0.15
-    max_spread: float = 0.11
+    max_spread: float = 0.125
     rounds: int = 2
     agree: float = 0.15
     max_tilt_deg: float = 15.0
@@ -312,7 +312,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                 cfg: ScanConfig | None = None, *, voxel: float = 0.05, view: np.ndarray | None = None,
                 up: np.ndarray | None = None, max_up: float = 0.8, d_th: float = 0.3,
                 min_cluster_share: float = 0.2, min_points: int = 30,
-                grid: tuple | None = None) -> ScanArches | str:
+                grid: tuple | None = None, fixed: bool = False) -> ScanArches | str:
     """Refine the arch planes of one capture in its scan and select each bay's points in 3-D.
 
     points: (N, 3) the scan [m] (any frame, sensor at the origin); planes: first planes of the
@@ -320,11 +320,17 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     image; voxel: the output spacing; view: the camera's optical axis in the scan's frame
     (None: frontal); up: the frame's up direction in the scan's frame (None: no floor test).
     grid: ``voxel_grid(points, voxel)`` when already computed (perceive_capture builds it while
-    the image is refined). Returns a string saying why where the scan is not to be trusted.
+    the image is refined). fixed: the planes are final (one common normal, e.g. merged over
+    captures): only the bays are selected between them, nothing is refined, rejected or added.
+    Returns a string saying why where the scan is not to be trusted.
     """
+    from dataclasses import replace
+
     from scipy.spatial import cKDTree
 
     cfg = cfg or ScanConfig()
+    if fixed:
+        cfg = replace(cfg, rounds=0, reject_unsupported=False, max_spacing_dev=np.inf)
     pts = np.asarray(points, dtype=float)
     known = [k for k, p in enumerate(planes) if p is not None]
     if len(known) < 2 or not pairs:
@@ -402,6 +408,12 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         for k in order:
             t_arch[k] = float(planes[k].centre @ n)
         for k, sel in list(found.items()):
+            if not frontal:
+                # an oblique view sees the web's and the flanges' side faces and rock bumps at
+                # grazing angles among the hits: the inner flange's face (the hits standing
+                # highest) places the arch
+                hs = h[sel]
+                sel = found[k] = sel[hs > np.quantile(hs, 0.95) - cfg.hit_band]
             q0, q1 = np.quantile(tv[sel], [0.02, 0.98])
             if not frontal and 0.5 * (q1 - q0) > cfg.max_spread:  # rock at grazing angles among the hits
                 del found[k]
