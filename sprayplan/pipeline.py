@@ -16,6 +16,7 @@ import numpy as np
 from kinematics.errors import SprayplanError
 
 RESCAN_MATCH_M = 0.1  # a bay perceived again is the same bay when both arch planes lie this close
+RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
 __all__ = ["run_demo", "rock_surface", "touch_up_areas"]
 
@@ -137,17 +138,24 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
 
     detector = ArchDetector()
     areas, perception_stats = st.run("perceive", perceive_folder, capture_dir, robot, detector=detector,
-                                     progress=progress)
+                                     progress=progress, keep_first=True)
+    first_areas = perception_stats.pop("first_areas")
     perception_stats["quality"] = _perception_quality(areas, caps.truth, T_base_world)
     if not areas:
         raise SprayplanError(f"perception found no spray area in {capture_dir}: "
                              f"{perception_stats.get('reason', 'see the debug output')}")
     # Parts of a bay no scan point measures would be planned on a bridged guess (the far bay's
     # crown of the default scene: the default sweep's rings barely reach it). Look again: one
-    # more capture aimed at each such patch, then perceive every capture again.
+    # more capture aimed at each such patch, then perceive every capture again. Also at each
+    # patch of what the images showed (the first selection) that the second, between the merged
+    # planes, filled with LiDAR points only (more than RESCAN_NEAR_M from the patches left): no
+    # camera saw it, nor what lies beside it (the inclined scene's first bay, which no image of
+    # its sweep holds, is found so).
     from planner.rescan import unobserved_views
 
     patches = unobserved_views(areas, params)
+    patches += [p for p in unobserved_views(first_areas, params)
+                if all(np.linalg.norm(p.centre - q.centre) > RESCAN_NEAR_M for q in patches)]
     if patches:
         caps, areas, perception_stats = st.run("rescan", _rescan, scene, robot, caps, areas, patches,
                                                capture_dir, detector, perception_stats)

@@ -174,3 +174,24 @@ def test_demo_with_a_person_stops_the_spray(tmp_path):
     assert cut["points"][-1]["time_from_start"] < full["points"][-1]["time_from_start"]
     assert not cut["points"][-1]["spray_on"] and max(abs(v) for v in cut["points"][-1]["velocities"]) < 1e-6
     assert "spray interlock" in (out / "report.html").read_text()
+
+
+@pytest.mark.slow
+def test_inclined_demo_looks_again_and_finds_every_bay(tmp_path):
+    """The inclined sweep's images hold the second and third bays only. The second selection
+    between the merged planes fills their lower walls with LiDAR points, but no camera saw them:
+    the demo looks there again, and that view shows the first bay too (measured: 3 of 3 bays,
+    90.9 / 99.3 / 89.7 % within +-10 %, efficiency 0.910; without the look, 0 % on the first)."""
+    out = tmp_path / "inclined"
+    scene = REPO / "sim/scenes/inclined.yaml"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "demo", "--scene", str(scene), "--out", str(out)],
+                       cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    p = m["perception"]
+    assert p["quality"]["bays_found"] == p["quality"]["bays_true"] == 3
+    assert p["rescan"]["bays_added"] >= 1 and p["rescan"]["captures"] > p["rescan"]["captures_before"]
+    assert p["stage_times_s"]["reselect"] > 0
+    within = [b["within_10pct"] for b in m["coverage"]["bays"]]
+    assert len(within) == 3 and min(within) >= 0.88, within
+    assert m["plan"]["efficiency"] >= 0.90

@@ -59,7 +59,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
                     detections: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
                     config: FusionConfig | None = None,
                     progress: Callable[[Iterable, int, str], Iterable] | None = None,
-                    keep_results: bool = False) -> tuple[list[SprayArea], dict]:
+                    keep_results: bool = False, keep_first: bool = False) -> tuple[list[SprayArea], dict]:
     """Spray areas in the robot's base frame from every capture of ``folder``, and statistics.
 
     Boxes come from ``detector`` (perception.detection.ArchDetector) or, for images listed in
@@ -68,7 +68,8 @@ def perceive_folder(folder: str | Path, robot, detector=None,
     (``reselect_capture``) and the areas built from those. The statistics hold per capture the
     counts, per-stage times [s] and any reason for finding nothing, the total stage times, and
     ``reason`` when no area was found; with ``keep_results`` also the ``CaptureResult`` records
-    under ``results`` (the second selection's where there was one).
+    under ``results`` (the second selection's where there was one); with ``keep_first`` the
+    areas of the first selection (what the images showed) under ``first_areas``.
     """
     cfg = config or FusionConfig()
     folder = Path(folder)
@@ -122,6 +123,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
         for k, v in r.times.items():
             stages[k] = stages.get(k, 0.0) + v
     stages["merge"] = time.perf_counter() - t
+    first_areas = areas
     if cfg.reselect and areas and len(results) > 1:  # one capture: its planes are the merged ones
         t = time.perf_counter()
         planes = merged_planes(areas)
@@ -137,6 +139,8 @@ def perceive_folder(folder: str | Path, robot, detector=None,
     stats = {"captures": per, "stage_times_s": stages, "areas": len(areas), "reason": reason}
     if keep_results:
         stats["results"] = results
+    if keep_first:
+        stats["first_areas"] = first_areas
     return areas, stats
 
 
