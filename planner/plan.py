@@ -31,11 +31,13 @@ from planner.verify import pose_geometry, surface_stats
 
 __all__ = ["BayReport", "PlanResult", "area_from_surface", "plan_areas"]
 
-# Embed passes lean into the gap behind the flange by this share of max_angle_deg: half, so
-# that a normal a few degrees off at the arch's edge (perceived points near the steel: 5-6 deg
-# at the 95th percentile on the demo) still keeps the jet within the allowed angle; at 0.8
-# 29-30 % of the demo's embed samples met the true rock over 10 deg (measured).
-_EMBED_LEAN = 0.5
+# Embed passes lean into the gap behind the flange by this share of max_angle_deg (3 deg), so
+# that a perceived normal a few degrees off (2-3 deg median, 4-5 deg at the 90th percentile on
+# the demo's near bays, up to 15 deg on its far crown) still keeps the jet within the allowed
+# angle: at 0.8, 29-30 % of the demo's embed samples met the true rock over 10 deg; at 0.5,
+# 494 embed samples (0.7 % of the spray), most of the demo's 0.9 % over the angle; at 0.3, 0.4 %
+# of all samples, with the lining unchanged within 0.2 points (measured, seventh session).
+_EMBED_LEAN = 0.3
 
 
 @dataclass(frozen=True)
