@@ -159,13 +159,18 @@ def test_report_loads_in_headless_chromium(run_dir, tmp_path):
     assert img.std() > 20  # plots drawn, not a blank page
 
 
-@pytest.mark.slow
-def test_demo_with_a_person_stops_the_spray(tmp_path):
-    out = tmp_path / "person"
-    scene = REPO / "sim/scenes/person_at_wall.yaml"
+def _demo_of(name: str, out):
+    """``sprayplan demo`` on the example scene ``name`` into ``out``; returns ``out``."""
+    scene = REPO / f"sim/scenes/{name}.yaml"
     r = subprocess.run([sys.executable, "-m", "sprayplan", "demo", "--scene", str(scene), "--out", str(out)],
                        cwd=REPO, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    return out
+
+
+@pytest.mark.slow
+def test_demo_with_a_person_stops_the_spray(tmp_path):
+    out = _demo_of("person_at_wall", tmp_path / "person")
     m = json.loads((out / "metrics.json").read_text())
     lock = m["interlock"]
     assert lock["people_seen"] >= 1 and lock["stopped"] and lock["clearance"] < 2.0
@@ -181,17 +186,13 @@ def test_inclined_demo_looks_again_and_finds_every_bay(tmp_path):
     """The inclined sweep's images hold the second and third bays only. The second selection
     between the merged planes fills their lower walls with LiDAR points, but no camera saw them:
     the demo looks there again, and that view shows the first bay too (measured: 3 of 3 bays,
-    90.9 / 99.3 / 89.7 % within +-10 %, efficiency 0.910; without the look, 0 % on the first)."""
-    out = tmp_path / "inclined"
-    scene = REPO / "sim/scenes/inclined.yaml"
-    r = subprocess.run([sys.executable, "-m", "sprayplan", "demo", "--scene", str(scene), "--out", str(out)],
-                       cwd=REPO, capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    91.0 / 99.6 / 90.5 % within +-10 %, efficiency 0.911; without the look, 0 % on the first)."""
+    out = _demo_of("inclined", tmp_path / "inclined")
     m = json.loads((out / "metrics.json").read_text())
     p = m["perception"]
     assert p["quality"]["bays_found"] == p["quality"]["bays_true"] == 3
     assert p["rescan"]["bays_added"] >= 1 and p["rescan"]["captures"] > p["rescan"]["captures_before"]
     assert p["stage_times_s"]["reselect"] > 0
     within = [b["within_10pct"] for b in m["coverage"]["bays"]]
-    assert len(within) == 3 and min(within) >= 0.88, within
+    assert len(within) == 3 and min(within) >= 0.90, within
     assert m["plan"]["efficiency"] >= 0.90

@@ -6,7 +6,7 @@ groups share one normal (the arches stand parallel): where the scan placed arche
 hits (``ArchPlane.hits``, the inner flange's face), the least direction of those hits pooled
 over every capture, arch by arch (``_pooled_normal``: each capture sees a piece of the ring,
 all of them together its whole span); else the weighted mean of the captures' normals. A
-group's offset along it is the weighted mean of its observations' (weight: samples; planes
+group's offset along it is the weighted median of its observations' (weight: samples; planes
 whose depth came from the rock, not the arch, and, in a group the scan placed, planes it did
 not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles. An
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
@@ -15,14 +15,18 @@ arch off the regular spacing by more than a quarter, whose every plane took its 
 the rock, is dropped with its bay (``_regular_ends``), and so is an end arch every capture
 placed beyond its image's arches (``ArchPlane.beyond``) when fewer than half the captures that
 saw its neighbour placed it (``_confirmed_ends``: rough rock standing out one spacing beyond).
+A capture whose hits of an arch lie over ``HITS_AGREE`` off the others' (three or more placed
+it) is left out of the pooled normal and counts as not placed (``_hits_off``). ``merge_reselected``
+builds the areas again from ``reselect_capture``'s selections between the merged planes.
 Arches are numbered along the normal (oriented toward +x of the frame), and bay k lies
 between arch groups k and k + 1: its points are those of every observation of that bay,
 voxel-averaged.
 
-Measured on the simulated scenes (frontal seeds 11-13, inclined 11 and 13, the default), the
-merged planes' largest distance from the true arch over its whole design line: 0.7-1.6 cm
-frontal, 1.0 / 3.3 cm inclined, 1.3 cm default; with the mean of the captures' normals and
-their planes' offsets it was 3.0-6.4, 7.4 / 18.2 and 5.5 cm (bench/perceive.py).
+Measured on the simulated scenes (shipped detector), the merged planes' largest distance from
+the true arch over its whole design line: frontal seeds 11-16 0.6-1.5 cm, inclined seeds 11-16
+0.7-2.6 cm, the default scene 1.5 cm, circular 0.5 cm; with the mean of the captures' normals
+and their planes' offsets it was 3.0-6.4 cm (frontal 11-13), 7.4 / 18.2 cm (inclined 11 / 13)
+and 5.5 cm (default) (bench/perceive.py).
 """
 
 from __future__ import annotations

@@ -564,9 +564,10 @@ def reselect_capture(points_lidar: np.ndarray, result: CaptureResult, planes: np
         if isinstance(sa, str):
             notes.append(f"bays between the merged planes not selected: {sa}")
         else:
-            first = {b.left: b.score for b in result.bays}
+            # score: the capture's own bays' mean (its detector's confidence) times the share kept
+            base = float(np.mean([b.score for b in result.bays])) if result.bays else 0.5
             for i, j, raw, ncand, p, n in sa.bays:
-                score = (np.mean(list(first.values())) if first else 0.5) * len(raw) / max(ncand, 1)
+                score = base * len(raw) / max(ncand, 1)
                 bays.append(BayObservation(i, j, p @ R.T + tr, n @ R.T, raw, ncand, float(np.clip(score, 0, 1))))
     merged = [None if p is None else _transform_plane(p, T) for p in lidar_planes]
     reason = None if bays else "no bay between the merged arch planes in this capture's scan"

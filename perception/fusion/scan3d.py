@@ -76,9 +76,10 @@ class ScanConfig:
     one measured spacing beyond; its hits, negative, only confirm it);
     max_spacing_dev: refined arches whose gaps differ from their median by more than this share
     are not trusted; frontal_deg: next arches are searched only where the camera axis is within
-    this of the arch plane; max_spread: on other views, an arch whose hits spread more than
-    this either side of their centre keeps its first plane (rock at grazing angles among its
-    hits); next_tol: the hits of a next arch have their median within this of one spacing
+    this of the arch plane; max_spread: on other views, where an arch is placed by its hits
+    standing within ``hit_band`` of their 95 % height (its inner flange's face), an arch whose
+    such hits spread more than this either side of their centre keeps its first plane (rock at
+    grazing angles among its hits); next_tol: the hits of a next arch have their median within this of one spacing
     beyond (rock bumps at the edge of the reference do not); reject_unsupported, min_support,
     min_rock: the support check of step 4 (hits at a first plane, and voxels of flush rock
     within ``slab`` of it; true arches show 50-650 hits in the simulated inclined scenes, the
