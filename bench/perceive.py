@@ -147,12 +147,10 @@ def main() -> None:
 
 def _second_pass(cs, res, robot, calib):
     """Each capture's bays selected again between the planes merged over every capture, and the areas."""
-    from perception.fusion import merge_captures, merge_reselected, merged_planes, reselect_capture
+    from perception.fusion import merge_captures, select_between_merged
 
-    planes = merged_planes(merge_captures(res)[0])
-    again = [reselect_capture(s.points, r, planes, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"))
-             for s, r, q in zip(cs.scans, res, cs.joints, strict=True)]
-    return again, merge_reselected(again, planes)[0]
+    scans = [(s.points, robot.T_base_frame(q, "lidar")) for s, q in zip(cs.scans, cs.joints, strict=True)]
+    return select_between_merged(res, scans, merge_captures(res)[0], calib)
 
 
 def _ablation_row(vname, cs, world, res, areas) -> None:

@@ -88,8 +88,8 @@ def test_inclined_overlap_and_precision(scenes):
     # issue 6 asks 0.90 overlap here; the image selection alone reaches about 0.84 (docs/fusion.md)
     assert overlap >= 0.80 and precision >= TOL["fusion_inclined_precision"]
     # the refinement in the scan, trusted only where it confirms the image's planes, meets the
-    # issue's inclined targets (0.97 / 0.97 here); the merged planes lie within 2.0 cm (the
-    # issue's 2 cm, at its limit: the bound below leaves half a centimetre)
+    # issue's inclined targets (0.964 / 0.967 here, truth boxes); the merged planes lie within
+    # 0.7 cm over the whole arch (the bound below is the arch_x at the bay)
     o_ours, p_ours = pooled_scores(cs, runs["ours"])
     assert o_ours >= 0.90 and p_ours >= 0.95
     assert o_ours > overlap and p_ours >= precision - 0.01  # at least as good as the image selection
@@ -107,13 +107,19 @@ def _over_the_arch(name: str, cs, areas, boom) -> np.ndarray:
     """Distances [m] of the true arches' design lines (every 0.2 m, foot to foot) to the merged planes."""
     import sim
 
-    world = sim.SimWorld(sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=SEED), robot=boom)
+    return _arch_errors(sim.SimWorld(sim.load_scene(f"sim/scenes/{name}.yaml").replace(seed=SEED), robot=boom),
+                        cs, areas)
+
+
+def _arch_errors(world, cs, areas) -> np.ndarray:
+    """``_over_the_arch`` in ``world``: each plane against the true arch nearest a point of it (in the world)."""
     T = np.linalg.inv(world.T_world_base)
     arch_x = np.array([a["x"] for a in cs.truth["arches"]])
     out = []
     for a in areas:
-        for row, x in zip(a.arch_planes, a.arch_x, strict=True):
-            line = world.tunnel.design_line(0.2, x=float(arch_x[np.argmin(np.abs(arch_x - x))]))[0]
+        for row in a.arch_planes:
+            xw = (world.T_world_base @ np.r_[-row[3] * row[:3], 1.0])[0]
+            line = world.tunnel.design_line(0.2, x=float(arch_x[np.argmin(np.abs(arch_x - xw))]))[0]
             out.append(np.abs((line @ T[:3, :3].T + T[:3, 3]) @ row[:3] + row[3]))
     return np.concatenate(out)
 
@@ -469,14 +475,12 @@ def test_rough_rock_makes_no_arch_beyond_the_real_ones(boom):
 
 
 def _second_pass(cs, results, boom):
-    """Each capture's bays selected again between the planes merged over every capture."""
-    from perception.fusion import merge_reselected, merged_planes, reselect_capture
+    """(merged areas, each capture's bays selected again between their planes, the areas of those)."""
+    from perception.fusion import select_between_merged
 
     areas, _ = merge_captures(results)
-    planes = merged_planes(areas)
-    again = [reselect_capture(s.points, r, planes, _calib(cs), T_frame_lidar=boom.T_base_frame(q, "lidar"))
-             for s, r, q in zip(cs.scans, results, cs.joints, strict=True)]
-    return areas, again, merge_reselected(again, planes)[0]
+    scans = [(s.points, boom.T_base_frame(q, "lidar")) for s, q in zip(cs.scans, cs.joints, strict=True)]
+    return (areas, *select_between_merged(results, scans, areas, _calib(cs)))
 
 
 @pytest.mark.parametrize("seed", [12, 13, 14, 15, 16])
@@ -503,15 +507,7 @@ def test_inclined_unseen_seeds_between_the_merged_planes(boom, seed):
     assert len(areas2) == len(areas) >= 2
     for a, b in zip(areas, areas2, strict=True):
         assert np.array_equal(a.arch_planes, b.arch_planes) and len(b.points) > 0.9 * len(a.points)
-    T = np.linalg.inv(world.T_world_base)
-    arch_x = np.array([a["x"] for a in cs.truth["arches"]])
-    err = []
-    for a in areas2:
-        for row in a.arch_planes:
-            xw = (world.T_world_base @ np.r_[-row[3] * row[:3], 1.0])[0]  # a point of the plane, in the world
-            line = world.tunnel.design_line(0.2, x=float(arch_x[np.argmin(np.abs(arch_x - xw))]))[0]
-            err.append(np.abs((line @ T[:3, :3].T + T[:3, 3]) @ row[:3] + row[3]))
-    err = np.concatenate(err)
+    err = _arch_errors(world, cs, areas2)
     assert err.max() <= 0.03 and np.median(err) <= 0.015  # the issue's 2 cm: see docs/fusion.md per seed
 
 

@@ -3,7 +3,7 @@
 from perception.fusion.arch_plane import ArchPlane, arch_scatter, common_normal, fit_arch_plane, flange_plane
 from perception.fusion.clustering import euclidean_clusters
 from perception.fusion.folder import load_detections, perceive_folder, read_captures
-from perception.fusion.merge import merge_captures, merge_reselected, merged_planes
+from perception.fusion.merge import merge_captures, merge_reselected, merged_planes, select_between_merged
 from perception.fusion.metrics import overlap_precision
 from perception.fusion.pipeline import BayObservation, CaptureResult, FusionConfig, perceive_capture, reselect_capture
 from perception.fusion.projection import Projection, project_cloud
@@ -30,5 +30,6 @@ __all__ = [
     "project_cloud",
     "read_captures",
     "reselect_capture",
+    "select_between_merged",
     "voxel_merge",
 ]

@@ -12,8 +12,8 @@ import numpy as np
 from kinematics.errors import BadInput
 from perception.area import SprayArea
 from perception.camera import load_calib
-from perception.fusion.merge import merge_captures, merge_reselected, merged_planes
-from perception.fusion.pipeline import CaptureResult, FusionConfig, perceive_capture, reselect_capture
+from perception.fusion.merge import merge_captures, select_between_merged
+from perception.fusion.pipeline import CaptureResult, FusionConfig, perceive_capture
 from perception.io import load_cloud
 
 __all__ = ["load_detections", "perceive_folder", "read_captures"]
@@ -65,7 +65,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
     Boxes come from ``detector`` (perception.detection.ArchDetector) or, for images listed in
     ``detections``, from there. With ``config.reselect`` (the default) and two captures or more,
     each capture's bays are then selected again in its scan between the merged arch planes
-    (``reselect_capture``) and the areas built from those. The statistics hold per capture the
+    (``select_between_merged``) and the areas built from those. The statistics hold per capture the
     counts, per-stage times [s] and any reason for finding nothing, the total stage times, and
     ``reason`` when no area was found; with ``keep_results`` also the ``CaptureResult`` records
     under ``results`` (the second selection's where there was one); with ``keep_first`` the
@@ -126,10 +126,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
     first_areas = areas
     if cfg.reselect and areas and len(results) > 1:  # one capture: its planes are the merged ones
         t = time.perf_counter()
-        planes = merged_planes(areas)
-        again = [reselect_capture(P, r, planes, calib, T_frame_lidar=T, config=cfg)
-                 for (P, T), r in zip(scans, results, strict=True)]
-        areas2, _ = merge_reselected(again, planes, voxel=cfg.voxel)
+        again, areas2 = select_between_merged(results, scans, areas, calib, cfg)
         if areas2:
             areas, results = areas2, again
             for p, r in zip(per, again, strict=True):

@@ -36,10 +36,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from perception.area import SprayArea
-from perception.fusion.pipeline import CaptureResult
+from perception.fusion.pipeline import CaptureResult, FusionConfig, reselect_capture
 from perception.fusion.voxel import voxel_merge
 
-__all__ = ["merge_captures", "merge_reselected", "merged_planes"]
+__all__ = ["merge_captures", "merge_reselected", "merged_planes", "select_between_merged"]
 
 ROCK_DEPTH_WEIGHT = 0.05
 OFFSET_TAIL = 0.02
@@ -119,6 +119,22 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     areas = _areas(bays, planes, frame, voxel)
     reason = None if areas else "arch planes found, but no bay between two adjacent ones"
     return areas, reason
+
+
+def select_between_merged(results: Sequence[CaptureResult], scans: Sequence[tuple[np.ndarray, np.ndarray]],
+                          areas: Sequence[SprayArea], calib, config: FusionConfig | None = None
+                          ) -> tuple[list[CaptureResult], list[SprayArea]]:
+    """Every capture's bays selected again between the planes of the merged ``areas``, and the areas of those.
+
+    scans: per capture its (points in ``lidar``, ``T_frame_lidar``). Returns the captures'
+    second selections (``reselect_capture``) and the areas built from them (``merge_reselected``;
+    empty where no scan shows a bay between the merged planes).
+    """
+    planes = merged_planes(areas)
+    again = [reselect_capture(P, r, planes, calib, T_frame_lidar=T, config=config)
+             for (P, T), r in zip(scans, results, strict=True)]
+    voxel = (config or FusionConfig()).voxel
+    return again, merge_reselected(again, planes, voxel=voxel)[0]
 
 
 def merge_reselected(results: Sequence[CaptureResult], planes: np.ndarray, voxel: float = 0.05

@@ -48,7 +48,7 @@ of its voxels):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -325,8 +325,6 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     captures): only the bays are selected between them, nothing is refined, rejected or added.
     Returns a string saying why where the scan is not to be trusted.
     """
-    from dataclasses import replace
-
     from scipy.spatial import cKDTree
 
     cfg = cfg or ScanConfig()
