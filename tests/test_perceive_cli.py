@@ -60,6 +60,25 @@ def test_perceive_writes_areas_and_debug_images(capture, tmp_path, capsys):
     assert "3 spray areas" in capsys.readouterr().out
 
 
+def test_no_reselect_keeps_each_captures_own_selection(capture, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SPRAYPLAN_PROGRESS", "1")
+    dets = str(capture.parent / "truth_detections.json")
+    runs = {}
+    for flag in ([], ["--no-reselect"]):
+        out, dbg = tmp_path / f"a{len(flag)}.json", tmp_path / f"debug{len(flag)}"
+        assert main(["perceive", str(capture), "--out", str(out), "--debug", str(dbg), "--detections", dets,
+                     *flag]) == 0
+        runs[bool(flag)] = (areas_from_json(json.loads(out.read_text()), str(out)),
+                            json.loads((dbg / "perceive_stats.json").read_text()), capsys.readouterr().err)
+    (again, st_again, err_again), (own, st_own, err_own) = runs[False], runs[True]
+    assert "reselect" in st_again["stage_times_s"] and "between merged planes" in err_again
+    assert "reselect" not in st_own["stage_times_s"] and "between merged planes" not in err_own
+    assert not any("bays_between_merged_planes" in c for c in st_own["captures"])
+    # the same merged planes, the bays' points from each capture's own selection
+    assert [a.arch_planes.tolist() for a in own] == [a.arch_planes.tolist() for a in again]
+    assert [len(a.points) for a in own] != [len(a.points) for a in again]
+
+
 def test_the_second_selection_keeps_the_merged_planes(capture, boom):
     from perception.fusion import FusionConfig, load_detections, perceive_folder
 

@@ -126,7 +126,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
     first_areas = areas
     if cfg.reselect and areas and len(results) > 1:  # one capture: its planes are the merged ones
         t = time.perf_counter()
-        again, areas2 = select_between_merged(results, scans, areas, calib, cfg)
+        again, areas2 = select_between_merged(results, scans, areas, calib, cfg, progress=progress)
         if areas2:
             areas, results = areas2, again
             for p, r in zip(per, again, strict=True):

@@ -122,17 +122,20 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
 
 
 def select_between_merged(results: Sequence[CaptureResult], scans: Sequence[tuple[np.ndarray, np.ndarray]],
-                          areas: Sequence[SprayArea], calib, config: FusionConfig | None = None
-                          ) -> tuple[list[CaptureResult], list[SprayArea]]:
+                          areas: Sequence[SprayArea], calib, config: FusionConfig | None = None,
+                          progress=None) -> tuple[list[CaptureResult], list[SprayArea]]:
     """Every capture's bays selected again between the planes of the merged ``areas``, and the areas of those.
 
     scans: per capture its (points in ``lidar``, ``T_frame_lidar``). Returns the captures'
     second selections (``reselect_capture``) and the areas built from them (``merge_reselected``;
-    empty where no scan shows a bay between the merged planes).
+    empty where no scan shows a bay between the merged planes). progress: as ``perceive_folder``'s
+    (``progress(iterable, total, label)``), wrapped around the captures.
     """
     planes = merged_planes(areas)
-    again = [reselect_capture(P, r, planes, calib, T_frame_lidar=T, config=config)
-             for (P, T), r in zip(scans, results, strict=True)]
+    pairs = list(zip(scans, results, strict=True))
+    if progress is not None:
+        pairs = progress(pairs, len(pairs), "between merged planes")
+    again = [reselect_capture(P, r, planes, calib, T_frame_lidar=T, config=config) for (P, T), r in pairs]
     voxel = (config or FusionConfig()).voxel
     return again, merge_reselected(again, planes, voxel=voxel)[0]
 

@@ -39,6 +39,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="clustering radius threshold d_th [m] (0.3)")
     p.add_argument("--no-lines", dest="lines", action="store_false",
                    help="use the detector's boxes as the arches' edges (no line refinement)")
+    p.add_argument("--no-reselect", dest="reselect", action="store_false",
+                   help="keep each capture's own selection: do not select the bays again between the "
+                        "arch planes merged over all captures (default with two captures or more: "
+                        "select again; docs/fusion.md, step 8)")
     p.add_argument("--urdf", type=Path, default=None, help="robot URDF (default: the shipped boom)")
     p.set_defaults(run=run)
 
@@ -93,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.capture_dir.is_dir():
         raise BadInput(args.capture_dir, "not a folder")
-    cfg = FusionConfig(refine_lines=args.lines)
+    cfg = FusionConfig(refine_lines=args.lines, reselect=args.reselect)
     if args.d_th is not None:
         cfg = replace(cfg, d_th=args.d_th)
     cfg.validate()
