@@ -491,8 +491,9 @@ def test_inclined_unseen_seeds_between_the_merged_planes(boom, seed):
     left rock at the other: 0.64-0.97 overlap, 0.74-0.95 precision. Merged over the captures the
     planes lie within 2 cm over the arch; each capture's bays selected again between them meet
     the issue's inclined targets on every seed (measured: 0.966-0.978 overlap, 0.958-0.974
-    precision; the merged planes 0.7-2.6 cm off over the whole arch, the 2.6 cm on seed 14 at a
-    foot)."""
+    precision). The merged planes lie within 0.4-1.4 cm of the arch over its whole design line;
+    seed 14 read 2.6 cm at a foot before the oblique views' offsets were moved away from the
+    sensor (``_oblique_shift``)."""
     import sim
 
     scene = sim.load_scene("sim/scenes/inclined.yaml").replace(seed=seed)
@@ -508,7 +509,43 @@ def test_inclined_unseen_seeds_between_the_merged_planes(boom, seed):
     for a, b in zip(areas, areas2, strict=True):
         assert np.array_equal(a.arch_planes, b.arch_planes) and len(b.points) > 0.9 * len(a.points)
     err = _arch_errors(world, cs, areas2)
-    assert err.max() <= 0.03 and np.median(err) <= 0.015  # the issue's 2 cm: see docs/fusion.md per seed
+    assert err.max() <= TOL["fusion_arch_plane_m"] and np.median(err) <= 0.01, err.max()
+
+
+def _oblique_face(sensor_x, noise, seed=0, n=3000):
+    """Hits on a 15 cm inner flange face (a ring of radius 3 m about the x axis at x = 0) seen
+    from a sensor on the axis at ``sensor_x``, with Gaussian range noise along each ray."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0.4, np.pi - 0.4, n)
+    true = np.c_[rng.uniform(-0.075, 0.075, n), 3.0 * np.cos(a), 3.0 * np.sin(a)]
+    o = np.array([sensor_x, 0.0, 0.0])
+    ray = (true - o) / np.linalg.norm(true - o, axis=1)[:, None]
+    return true + ray * rng.normal(0.0, noise, n)[:, None], o
+
+
+def test_the_range_noise_is_read_off_the_flange_face_and_undoes_the_oblique_offset():
+    """The merge moves an oblique view's offset away from the sensor by 0.42 x noise x tan(angle
+    off the plane), the noise read off the face's scatter across its pieces of line."""
+    from perception.fusion.arch_plane import ArchPlane
+    from perception.fusion.merge import MAX_OBLIQUE_SHIFT, OBLIQUE_SHIFT, _oblique_shift, _offset, _range_noise
+
+    n = np.array([1.0, 0.0, 0.0])
+    for noise in (0.015, 0.03, 0.045):
+        H, o = _oblique_face(-2.0, noise)
+        plane = ArchPlane(n, 0.0, np.zeros(3), len(H), True, H, sensor=o)
+        assert _range_noise([plane], n) == pytest.approx(noise, rel=0.15)
+        # 2 m before the ring of 3 m: tan = 2/3; the arch lies ahead along n: moved to +n
+        assert _oblique_shift(H, o, n, noise) == pytest.approx(OBLIQUE_SHIFT * noise * 2 / 3, rel=0.05)
+        assert _offset(plane, n, noise) - _offset(plane, n) == pytest.approx(_oblique_shift(H, o, n, noise))
+    H, o = _oblique_face(2.0, 0.03)
+    assert _oblique_shift(H, o, n, 0.03) < 0  # the sensor beyond the arch: moved to -n
+    H, o = _oblique_face(0.0, 0.03)
+    assert abs(_oblique_shift(H, o, n, 0.03)) < 1e-3  # square on: nothing to undo
+    H, o = _oblique_face(-30.0, 0.1)
+    assert _oblique_shift(H, o, n, 0.1) == MAX_OBLIQUE_SHIFT
+    # without the sensor (or the noise) nothing moves
+    plane = ArchPlane(n, 0.0, np.zeros(3), len(H), True, H)
+    assert _range_noise([plane], n) is None and _offset(plane, n, 0.03) == _offset(plane, n)
 
 
 def test_hits_of_an_arch_off_the_other_captures_do_not_tilt_the_merged_normal():

@@ -34,7 +34,8 @@ class ArchPlane:
     3-D edge points; from_arch: True where the depth came from LiDAR points on the arch
     (False: from the rock beside it, less exact); hits: (M, 3) the scan points of the arch's
     inner flange face that placed it, where the scan did (``scan3d``), else None; beyond: an arch the scan placed
-    one spacing beyond the image's outermost, confirmed by a few hits only (``scan3d`` step 6).
+    one spacing beyond the image's outermost, confirmed by a few hits only (``scan3d`` step 6);
+    sensor: (3,) the LiDAR's origin the hits were seen from (same frame), where there are hits.
     """
 
     normal: np.ndarray
@@ -44,6 +45,7 @@ class ArchPlane:
     from_arch: bool
     hits: np.ndarray | None = None
     beyond: bool = False
+    sensor: np.ndarray | None = None
 
     @property
     def row(self) -> np.ndarray:

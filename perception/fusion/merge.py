@@ -50,6 +50,10 @@ NEXT_TOL = 0.1
 MAX_END_GAP_DEV = 0.25
 MIN_END_CONFIRM = 0.5
 HITS_AGREE = 0.06
+OBLIQUE_SHIFT = 0.42
+MAX_OBLIQUE_SHIFT = 0.03
+NOISE_CELL = 0.25
+NOISE_MIN = 10
 
 
 def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
@@ -82,11 +86,12 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     members = [[(r, p) for (r, _, p), gk in zip(obs, group, strict=True) if gk == gi] for gi in range(g + 1)]
     n_fit = _pooled_normal(members, n_mean)
     placed = np.array([p.hits is not None for _, _, p in obs])
+    noise = None if n_fit is None else _range_noise([p for _, _, p in obs], n_fit)
     if n_fit is not None:
         # A capture whose hits of an arch lie off the other captures' (rock bumps at grazing
         # angles taken for the arch: inclined seed 16's crown view, 22 cm) tilts the pooled
         # normal: it is left out of it, and its plane counts as one the scan did not place.
-        off = _hits_off(obs, group, placed, n_fit)
+        off = _hits_off(obs, group, placed, n_fit, noise)
         if off.any():
             placed &= ~off
             skip = {id(p) for (_, _, p), o in zip(obs, off, strict=True) if o}
@@ -95,7 +100,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     placed_g = [bool(placed[group == gi].any()) for gi in range(g + 1)]
     if n_fit is not None:
         n_mean = n_fit
-        s_all = np.array([_offset(p, n_mean) for _, _, p in obs])
+        s_all = np.array([_offset(p, n_mean, noise) for _, _, p in obs])
         # where the scan placed an arch by its hits, other observations of it count little
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
     offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
@@ -200,9 +205,10 @@ def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     return float(x[k])
 
 
-def _hits_off(obs: list, group: np.ndarray, placed: np.ndarray, n: np.ndarray) -> np.ndarray:
+def _hits_off(obs: list, group: np.ndarray, placed: np.ndarray, n: np.ndarray,
+              noise: float | None = None) -> np.ndarray:
     """Which observations the scan placed lie more than ``HITS_AGREE`` [m] off their arch's weighted median."""
-    s = np.array([_offset(p, n) for _, _, p in obs])
+    s = np.array([_offset(p, n, noise) for _, _, p in obs])
     w = np.array([p.samples for _, _, p in obs], dtype=float)
     off = np.zeros(len(obs), bool)
     for gi in np.unique(group):
@@ -245,16 +251,99 @@ def _pooled_normal(members: list[list], n_mean: np.ndarray, skip: set | None = N
     return n
 
 
-def _offset(p, n: np.ndarray) -> float:
+def _offset(p, n: np.ndarray, noise: float | None = None) -> float:
     """A capture's plane's offset along the common normal n (n . x on it).
 
     Midway between its hits' ``OFFSET_TAIL`` and 1 - ``OFFSET_TAIL`` quantiles along n (the
-    inner flange's face spans the flange's width evenly); without hits, n . its centre.
+    inner flange's face spans the flange's width evenly), moved away from the sensor by
+    ``_oblique_shift`` where the scan's range ``noise`` [m] is known; without hits, n . its centre.
     """
     if p.hits is not None and len(p.hits) >= 10:
         q0, q1 = np.quantile(p.hits @ n, [OFFSET_TAIL, 1 - OFFSET_TAIL])
-        return float(0.5 * (q0 + q1))
+        t = 0.5 * (q0 + q1)
+        if noise is not None and p.sensor is not None:
+            t += _oblique_shift(p.hits, p.sensor, n, noise)
+        return float(t)
     return float(n @ p.centre)
+
+
+def _oblique_shift(hits: np.ndarray, sensor: np.ndarray, n: np.ndarray, noise: float) -> float:
+    """How far [m] along n an obliquely seen arch's hits read short toward the sensor, with the sign to undo it.
+
+    Seen at an angle off its plane, an arch's hits lean toward the sensor: the flange's near
+    side face (its plate's edge) is seen, the far one is not, and of the face's points those
+    that the range noise pushed away from the sensor, which also moves them along n away from
+    it, more often fall out of the hit band (``ScanConfig.hit_band``; docs/fusion.md, eighth
+    session). Measured on simulated scans (80 observations of inclined seeds 11-13 with 1.5, 3
+    and 4.5 cm of range noise, the noise as ``_range_noise`` reads it): the offset reads
+    ``OBLIQUE_SHIFT`` x noise x k short, k the tangent of the rays' median angle off the arch
+    plane (0.42; the observations' scatter about it 0.43 cm, 0.58 about no shift; a noise-free
+    scan reads 0.1-0.25 cm short at any k). At most ``MAX_OBLIQUE_SHIFT``.
+    """
+    ray = hits - sensor
+    c = (ray @ n) / np.linalg.norm(ray, axis=1)
+    k = float(np.median(np.abs(c) / np.sqrt(np.maximum(1.0 - c * c, 1e-9))))
+    side = 1.0 if float(n @ hits.mean(axis=0) - n @ sensor) >= 0 else -1.0
+    return side * min(OBLIQUE_SHIFT * noise * k, MAX_OBLIQUE_SHIFT)
+
+
+def _range_noise(planes, n: np.ndarray) -> float | None:
+    """The scan's range noise std [m] seen on the arches' inner flange faces (None without hits).
+
+    Per plane with hits, within the arch plane: the hits ordered along the ring (by angle about
+    the circle through them, or along their main axis where they lie nearly straight), cut into
+    pieces ``NOISE_CELL`` long (at least ``NOISE_MIN`` hits each), the face's scatter across each
+    piece's line (median absolute deviation, so the web's and side faces' deeper hits do not
+    count) over the rays' median cosine to that line's normal; the hits-weighted median over the
+    planes.
+    """
+    b1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(n, b1)
+    est, wts = [], []
+    for p in planes:
+        if p.hits is None or p.sensor is None or len(p.hits) < 2 * NOISE_MIN:
+            continue
+        H = p.hits
+        X = np.c_[H @ b1, H @ b2]
+        s = _along_ring(X)
+        piece = np.floor((s - s.min()) / NOISE_CELL).astype(int)
+        ray = (H - p.sensor) / np.linalg.norm(H - p.sensor, axis=1)[:, None]
+        res, cos = [], []
+        for c in np.flatnonzero(np.bincount(piece) >= NOISE_MIN):
+            m = piece == c
+            d = X[m] - X[m].mean(axis=0)
+            e = np.linalg.eigh(d.T @ d)[1][:, 0]  # across the piece's line
+            r = d @ e
+            res.append((r - np.median(r)) * np.sqrt(len(r) / (len(r) - 2.0)))  # the line took two degrees
+            cos.append(np.abs(ray[m] @ (e[0] * b1 + e[1] * b2)))
+        if not res:
+            continue
+        c_med = float(np.median(np.concatenate(cos)))
+        if c_med < 0.1:
+            continue
+        est.append(1.4826 * float(np.median(np.abs(np.concatenate(res)))) / c_med)
+        wts.append(len(H))
+    return _weighted_median(np.array(est), np.array(wts, dtype=float)) if est else None
+
+
+def _along_ring(X: np.ndarray) -> np.ndarray:
+    """(M,) arc length of 2-D points along the ring they lie on.
+
+    About their least-squares circle, or along their main axis where that circle's radius is
+    over 50 m (a straight piece of wall).
+    """
+    A = np.c_[X, np.ones(len(X))]
+    D, E, F = np.linalg.lstsq(A, -(X * X).sum(axis=1), rcond=None)[0]
+    c = -0.5 * np.array([D, E])
+    r2 = float(c @ c - F)
+    if 0 < r2 < 50.0**2:
+        V = X - c
+        m = V.mean(axis=0)
+        ang = np.arctan2(V[:, 1] * m[0] - V[:, 0] * m[1], V @ m)  # about the mean direction: no wrap
+        return np.sqrt(r2) * ang
+    d = X - X.mean(axis=0)
+    return d @ np.linalg.eigh(d.T @ d)[1][:, 1]
 
 
 def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:

@@ -330,8 +330,9 @@ def _arch_planes(arches, bay_lidar, inside, lo, hi, a, c, pts, proj, calib, cfg)
 def _transform_plane(p: ArchPlane, T: np.ndarray) -> ArchPlane:
     n = T[:3, :3] @ p.normal
     hits = None if p.hits is None else p.hits @ T[:3, :3].T + T[:3, 3]
+    sensor = None if p.sensor is None else T[:3, :3] @ p.sensor + T[:3, 3]
     return ArchPlane(n, float(p.d - n @ T[:3, 3]), T[:3, :3] @ p.centre + T[:3, 3], p.samples, p.from_arch, hits,
-                     p.beyond)
+                     p.beyond, sensor)
 
 
 def perceive_capture(points_lidar: np.ndarray, image: np.ndarray, calib: Calibration, *,

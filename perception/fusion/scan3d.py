@@ -152,7 +152,8 @@ class ScanArches:
         mean = P.mean(axis=0) if len(P) else n * t
         hp = (self.hit_points or {}).get(k)
         return ArchPlane(n.copy(), -float(t), mean + n * (t - mean @ n), int(self.samples[k]), bool(self.from_arch[k]),
-                         None if hp is None else hp.copy(), k >= len(self.offsets) - self.next_arches)
+                         None if hp is None else hp.copy(), k >= len(self.offsets) - self.next_arches,
+                         None if hp is None else np.zeros(3))  # the scan's frame: the sensor at its origin
 
 
 def least_eigvec(A: np.ndarray) -> np.ndarray:
