@@ -8,7 +8,9 @@ over every capture, arch by arch (``_pooled_normal``: each capture sees a piece 
 all of them together its whole span); else the weighted mean of the captures' normals. A
 group's offset along it is the weighted median of its observations' (weight: samples; planes
 whose depth came from the rock, not the arch, and, in a group the scan placed, planes it did
-not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles. An
+not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles,
+moved away from the sensor by 0.42 x the scan's range noise x the tangent of the view's angle
+off the arch plane (``_oblique_shift``: oblique views read short toward the sensor). An
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
 capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``); an end
 arch off the regular spacing by more than a quarter, whose every plane took its depth from
@@ -23,10 +25,11 @@ between arch groups k and k + 1: its points are those of every observation of th
 voxel-averaged.
 
 Measured on the simulated scenes (shipped detector), the merged planes' largest distance from
-the true arch over its whole design line: frontal seeds 11-16 0.6-1.5 cm, inclined seeds 11-16
-0.7-2.6 cm, the default scene 1.5 cm, circular 0.5 cm; with the mean of the captures' normals
-and their planes' offsets it was 3.0-6.4 cm (frontal 11-13), 7.4 / 18.2 cm (inclined 11 / 13)
-and 5.5 cm (default) (bench/perceive.py).
+the true arch over its whole design line: frontal seeds 11-16 0.2-1.1 cm, inclined seeds 11-16
+0.4-1.4 cm, the default scene 1.3 cm, circular 0.3 cm (with each oblique view's offset moved
+away from the sensor, ``_oblique_shift``; without it inclined seed 14 read 2.6 cm); with the
+mean of the captures' normals and their planes' offsets it was 3.0-6.4 cm (frontal 11-13),
+7.4 / 18.2 cm (inclined 11 / 13) and 5.5 cm (default) (bench/perceive.py).
 """
 
 from __future__ import annotations
