@@ -45,6 +45,12 @@ def test_demo_writes_every_file(run_dir):
     assert v["geometry_violation_share"]["angle"] < 0.2
     areas = json.loads((run_dir / "spray_areas.json").read_text())
     assert areas["frame"] == "base_link" and len(areas["areas"]) == 3  # all 3 bays
+    # no floor in a bay: the look-again view's one ring across a wall's foot and the floor had
+    # put 29 floor points (their normals along the tunnel) into bay 0 and its profile 0.4 m
+    # along the floor (measured: 4.00 m from the axis; the walls' feet stand at 4.27-4.33 m)
+    for a in areas["areas"]:
+        P = np.array(a["points"])
+        assert np.abs(P[P[:, 2] < 0.1, 1]).min() > 4.2, a["id"]
     # the lining before any touch-up: the target, 90 % of each bay within +-10 % (measured
     # 90.5 %, 99.6 %, 91.1 % with seam_embed_factor 1.15; 92.9 / 99.1 / 93.1 % at 1.4, whose plan
     # missed the efficiency below)

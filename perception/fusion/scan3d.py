@@ -85,7 +85,9 @@ class ScanConfig:
     within ``slab`` of it; true arches show 50-650 hits in the simulated inclined scenes, the
     detector's false ones 5-22); hit_band: the scan points kept with each arch's plane
     (``ArchPlane.hits``, for ``merge_captures``) are those of hit voxels standing within this
-    of the hits' 95 % height: the inner flange's face.
+    of the hits' 95 % height: the inner flange's face; min_axis_angle_deg: a bay's rock cell beside
+    the floor whose normal lies within this of the arches' normal (the tunnel axis) is left out:
+    it faces along the tunnel, not the nozzle.
     """
 
     exclude: float = 0.25
@@ -111,6 +113,7 @@ class ScanConfig:
     min_rock: int = 100
     min_support: int = 30
     hit_band: float = 0.12
+    min_axis_angle_deg: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -490,6 +493,12 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
         floor = NC @ up > max_up
         good &= ~floor[np.maximum(rock, 0)]  # facing up: the floor
         NB = _without_floor(C, NC, floor, NC_idx)
+        # at a wall's foot, a cell whose normal lies along the arches' normal faces along the
+        # tunnel, not the nozzle: a far view's one ring across the foot and the floor, fitted
+        # as the plane through that ring (the default demo's look-again view: 29 points of
+        # floor in a bay, whose profile then ran 0.4 m along the floor)
+        along = (np.abs(NB @ n) > np.cos(np.radians(cfg.min_axis_angle_deg))) & floor[NC_idx].any(axis=1)
+        good &= ~along[np.maximum(rock, 0)]
     low = has & (np.nan_to_num(h, nan=np.inf) < cfg.rock_height)
     bays = []
     for i, j in pairs:
