@@ -394,7 +394,7 @@ def test_inclined_with_the_shipped_detector(scenes, boom):
     results = _with_shipped_detector(cs, boom)
     overlap, precision = pooled_scores(cs, results)
     assert overlap >= 0.90 and precision >= 0.90  # before the scan's support check: 0.82 / 0.85
-    # each capture's bays again between the merged planes: the targets (0.970 / 0.971)
+    # each capture's bays again between the merged planes: the targets (0.974 / 0.965)
     o2, p2 = pooled_scores(cs, _second_pass(cs, results, boom)[1])
     assert o2 >= TOL["fusion_inclined_overlap"] and p2 >= TOL["fusion_inclined_precision"]
     areas, _ = merge_captures(results)
@@ -402,7 +402,7 @@ def test_inclined_with_the_shipped_detector(scenes, boom):
     assert len(areas) >= 2
     for a in areas:
         for x in a.arch_x:
-            assert np.min(np.abs(arch_x - x)) <= 0.035  # 3.0 cm measured; was 132 cm
+            assert np.min(np.abs(arch_x - x)) <= TOL["fusion_arch_plane_m"]  # was 132 cm before the support check
 
 
 def test_pooled_normal_needs_hits_that_span_the_ring():
