@@ -140,14 +140,14 @@ def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
     P = np.asarray(points, float)
     N = np.asarray(normals, float)
     N = N / np.linalg.norm(N, axis=1, keepdims=True)
-    flip = np.sum(N * (-P), axis=1) < 0
-    N[flip] *= -1
     if arch_x is not None:
         axis = np.array([1.0, 0, 0])
     else:
         evals, evecs = np.linalg.eigh(N.T @ N / len(N))
         if evals[1] < 0.2 * evals[2]:  # normals vary in one direction only or not at all
-            axis = np.cross(N.mean(axis=0), [0.0, 0.0, 1.0])
+            # (their signs do not matter to the axis: the mean of the sign-agnostic principal
+            # direction, not of normals that may face either way)
+            axis = np.cross(evecs[:, 2], [0.0, 0.0, 1.0])
             if np.linalg.norm(axis) < 1e-6:
                 axis = evecs[:, 0]
         else:
@@ -155,6 +155,11 @@ def area_from_surface(points: np.ndarray, normals: np.ndarray, area_id: int = 0,
         axis /= np.linalg.norm(axis)
         if axis @ np.array([1.0, 0.3, 0.1]) < 0:
             axis = -axis
+    # Face the base across the axis: a section metres ahead of the base along the tunnel
+    # would otherwise be oriented by its normals' small axial parts (on the real mine section
+    # 10.5 m ahead, 12 % of the normals, most on the rough lower walls, faced into the rock).
+    to_base = -P - np.outer(-P @ axis, axis)
+    N[np.sum(N * to_base, axis=1) < 0] *= -1
     x = P @ axis
     lo, hi = (float(x.min()) - margin, float(x.max()) + margin) if arch_x is None else arch_x
     planes = np.array([[*axis, -lo], [*axis, -hi]])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from kinematics import BadInput, SprayplanError
-from planner import SprayParams, fit_surface, plan_areas, raster_passes, verify
+from planner import SprayParams, area_from_surface, fit_surface, plan_areas, raster_passes, verify
 from planner.raster import _SEAM_STRIP_SHARE
 from planner.timing import PassSegment, pass_segment
 from tests.planner_data import synth_bay
@@ -454,3 +454,41 @@ def test_a_wall_the_scan_saw_only_above_its_foot_gets_a_view(boom, bay):
     assert 0.5 < patch.centre[2] < 2.5 and abs(patch.normal[2]) < 1e-9 and patch.normal[1] > 0.9
     assert 2.0 < patch.area_m2 < 3.5  # about 3 m of wall, the bay's 0.85 m wide
     assert view_pose(patch, NozzleIK(boom)) is not None
+
+
+
+def test_a_section_far_along_the_tunnel_has_its_normals_face_the_rig_across_the_axis():
+    """Normals of a section 10 m ahead face the tunnel's axis, whatever the sign of their axial part."""
+    rng = np.random.default_rng(3)
+    t = rng.uniform(-0.2, np.pi + 0.2, 3000)
+    P = np.c_[rng.uniform(9.5, 11.5, 3000), 2.6 * np.cos(t), 2.6 * np.sin(t) + 1.0]
+    inward = -np.c_[np.zeros(3000), np.cos(t), np.sin(t)]
+    N = inward + np.c_[rng.uniform(-0.4, 0.4, 3000), np.zeros((3000, 2))]  # rough rock: tilted along x
+    N *= rng.choice([-1.0, 1.0], 3000)[:, None]  # and estimated with either sign
+    for arch_x in ((10.0, 11.0), None):
+        area = area_from_surface(P, N, 0, arch_x)
+        toward_axis = -(area.points - [0.0, 0.0, 1.0]) * [0.0, 1.0, 1.0]
+        assert np.all(np.sum(area.normals * toward_axis, axis=1) > 0), arch_x
+
+
+def test_the_verifier_judges_a_footprint_by_the_normals_that_face_its_way():
+    """Normals of facets, debris or a scan line's own plane in a footprint do not tilt its plane."""
+    from scipy.spatial import cKDTree
+
+    from planner.verify import pose_geometry, surface_stats
+
+    rng = np.random.default_rng(5)
+    g = np.arange(-1.0, 1.0, 0.05)
+    P = np.c_[np.stack(np.meshgrid(g, g), -1).reshape(-1, 2), np.zeros(len(g) ** 2)]
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1)) * rng.choice([-1.0, 1.0], len(P))[:, None]
+    junk = rng.random(len(P)) < 0.3  # 30 % of the normals lie in the surface's own plane
+    N[junk] = np.c_[np.ones(junk.sum()), rng.uniform(-0.3, 0.3, junk.sum()), np.zeros(junk.sum())]
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    tree = cKDTree(P)
+    spacing, full = surface_stats(tree, P, 0.15)
+    o = np.array([[0.1, -0.2, 1.5], [0.3, 0.2, 1.52]])
+    a = np.tile([0.0, 0.0, -1.0], (2, 1))
+    err, ang, status = pose_geometry(o, a, tree, P, N, 1.5, 0.15, spacing, full)
+    assert np.all(status == 0)
+    assert np.all(ang < 1.0), ang  # a plain mean of every normal read 15-25 deg
+    assert np.all(err < 0.025), err
