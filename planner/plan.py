@@ -319,10 +319,11 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     """Runs of a leaned pass cut where the jet would leave the verifier's band on the area's surface.
 
     A lean beyond the allowed angle is the last resort for parts nothing else reaches (a
-    wall's foot beside the floor). There the footprint's plane, not the smoothed path, is what
-    the jet meets; a sample whose standoff would be 4.5 cm or more off on it, or whose angle
-    would exceed the lean plus the allowed angle less half a degree, is left out (reported
-    unreachable like the rest of what no pose reaches).
+    wall's foot beside the floor), and one of 90 % of it leaves a rough footprint little
+    room. There the footprint's plane, not the smoothed path, is what the jet meets; a
+    sample whose standoff would be 4.5 cm or more off on it, or whose angle would exceed the
+    allowed angle (plus the lean, for one beyond it) less half a degree, is left out
+    (reported unreachable like the rest of what no pose reaches).
     """
     tree, P, Nrm, spacing, full = geo
     err, ang, status = pose_geometry(O_noz, A, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
@@ -334,7 +335,8 @@ def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: f
     # 10.6 % with 80 %, 9.2 % judging every footprint).
     aim = O_noz + params.standoff * A
     whole = tree.query_ball_point(aim, 2 * params.sigma_ref, return_length=True) >= _LEAN_WHOLE * full
-    bad = (status == 0) & whole & ((err > 0.045) | (ang > math.degrees(tilt) + params.max_angle_deg - 0.5))
+    lean = math.degrees(tilt) if tilt > math.radians(params.max_angle_deg) + 1e-9 else 0.0
+    bad = (status == 0) & whole & ((err > 0.045) | (ang > lean + params.max_angle_deg - 0.5))
     if not bad.any():
         return runs
     return [(s0 + k, s0 + j, Q[k:j]) for s0, s1, Q in runs for k, j in _spans(~bad[s0:s1]) if j - k >= 5]
@@ -607,7 +609,11 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 toward = mount if tilt <= m_a else sp.surface + np.array([0.0, 0.0, 1.0])
                 O_noz, A = _nozzle_targets(sp, params.standoff, tilt, toward)
                 runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
-                if tilt > m_a and runs:
+                if tilt >= tilts[-1] and runs:
+                    # the last lean within the allowed angle (9 deg) and every one beyond it
+                    # are cut where the jet would break the verifier's tolerances (the
+                    # RoBetArme panel: 36 of 403 spray samples at 10-11 deg uncut, none cut,
+                    # the arm's unreachable share 22 -> 29 %)
                     runs = _lean_runs(runs, O_noz, A, lean_surface(), tilt, params)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:

@@ -51,11 +51,13 @@ def test_mine_section_with_two_arch_planes(boom):
     assert rep.violations["position"] == 0 and rep.violations["keep_off"] == 0
     # Raw, unsprayed rock is rougher than the footprint: the nozzle path follows the smoothed
     # surface, and some spray samples meet the rock off the standoff band or at a steep facet,
-    # most of them on the rough lower walls that the boom reaches only close to the rock, some
-    # of those in planned leans up the wall (measured: 9.2 % off the band, 14.1 % over 10 deg
-    # or over a planned lean + 10 deg, 0.72 of 12.7 m^2 unreachable).
-    assert rep.violations["standoff"] <= 0.13 * rep.spray_samples, rep.summary()
-    assert rep.violations["angle"] <= 0.17 * rep.spray_samples, rep.summary()
+    # all of them on the last 1.5 m of the lower walls, whose footprints are blobs of rubble
+    # (points scatter 8-10 cm about their plane), some in planned leans up the wall (measured:
+    # 4.3 % off the band, 2.9 % over 10 deg or over a planned lean + 10 deg, 0.68 of 12.8 m^2
+    # unreachable; before the normals faced the rig across the axis and the verifier's
+    # footprint planes left out the normals facing elsewhere: 9.3 % and 13.9 %).
+    assert rep.violations["standoff"] <= 0.06 * rep.spray_samples, rep.summary()
+    assert rep.violations["angle"] <= 0.05 * rep.spray_samples, rep.summary()
     assert rep.spray_samples > 500
     lost = bay.unreachable_m2
     assert lost < 0.15 * bay.area_m2  # nearly all of the real roadway section is sprayed
@@ -79,9 +81,9 @@ def test_robetarme_panel_with_the_robetarme_arm(robetarme):
         res = plan_areas([area], robetarme, p)
     rep = verify(res.trajectory, robetarme, area.points, area.normals, standoff=0.35, keep_off=0.1,
                  geometry_stride=2)
-    for k in ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off", "standoff"):
-        assert rep.violations[k] == 0, rep.summary()
-    # a depth camera's panel is rough at its edges: a few samples exceed 10 deg there
-    assert rep.violations["angle"] <= 0.1 * rep.spray_samples, rep.summary()
+    # every check holds: where the arm can only lean 9 deg (the panel's rough depth-camera
+    # edges, its top), the samples that would read over 9.5 deg are left out and reported
+    assert rep.ok, rep.summary()
     assert res.bays[0].passes >= 5
-    assert res.bays[0].unreachable_m2 < 0.3 * res.bays[0].area_m2  # the panel top is out of the arm's reach
+    # the panel top is out of the arm's reach (measured: 29 % of the panel unreachable)
+    assert res.bays[0].unreachable_m2 < 0.33 * res.bays[0].area_m2
