@@ -311,35 +311,51 @@ def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, cleara
     return move, nxt
 
 
-_LEAN_WHOLE = 0.6  # share of a full footprint's points that makes a leaned sample's footprint judged
+_TOL_EVERY = 3  # samples between the tolerance checks of a pass's targets (6 cm at the default step)
+_LEAN_WHOLE = 0.6  # share of a full footprint's points that makes a sample's footprint judged
 
 
-def _lean_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: float,
-               params: SprayParams) -> list:
-    """Runs of a leaned pass cut where the jet would leave the verifier's band on the area's surface.
+def _tolerance_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, tilt: float,
+                    params: SprayParams) -> list:
+    """Runs of a pass cut where the jet would leave the verifier's tolerances on the area's surface.
 
-    A lean beyond the allowed angle is the last resort for parts nothing else reaches (a
-    wall's foot beside the floor), and one of 90 % of it leaves a rough footprint little
-    room. There the footprint's plane, not the smoothed path, is what the jet meets; a
-    sample whose standoff would be 4.5 cm or more off on it, or whose angle would exceed the
-    allowed angle (plus the lean, for one beyond it) less half a degree, is left out
-    (reported unreachable like the rest of what no pose reaches).
+    The footprint's plane, not the smoothed path, is what the jet meets: on rough rock (the
+    real mine section's lower walls, whose footprints are blobs of rubble) and where the boom
+    can only lean (a wall's foot beside the floor) the two part. A sample whose standoff would
+    be 4.5 cm or more off on that plane, or whose angle would exceed the allowed angle (plus
+    the lean, for one beyond it) less half a degree, is left out and reported unreachable like
+    the rest of what no pose reaches. The check runs every ``_TOL_EVERY``-th sample (a
+    footprint is 2 sigma_ref = 30 cm across); a sample between two checked ones is left out
+    when either is.
     """
     tree, P, Nrm, spacing, full = geo
-    err, ang, status = pose_geometry(O_noz, A, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
+    n = len(O_noz)
+    inside = np.zeros(n, bool)
+    for s0, s1, _ in runs:
+        inside[s0:s1] = True
+    k = _TOL_EVERY
+    at = np.unique(np.r_[np.arange(0, n, k), n - 1])
+    at = at[inside[at] | inside[np.minimum(at + k, n - 1)] | inside[np.maximum(at - k, 0)]]
+    err, ang, status = pose_geometry(O_noz[at], A[at], tree, P, Nrm, params.standoff, params.sigma_ref, spacing,
+                                     full)
     # Where the area ends at the floor, a footprint is partly off its points: their plane tilts
     # by the foot normals' error, which a jet leaned 25-45 deg turns into centimetres of
     # standoff (on the demo 11 % of such samples read over 5 cm off on the perceived bay, 0.3 %
     # on the true rock, all with under 55 % of a full footprint). Only footprints with at
     # least 60 % on the area are judged (the mine section's feet: 9.4 % off the band with 60 %,
     # 10.6 % with 80 %, 9.2 % judging every footprint).
-    aim = O_noz + params.standoff * A
+    aim = O_noz[at] + params.standoff * A[at]
     whole = tree.query_ball_point(aim, 2 * params.sigma_ref, return_length=True) >= _LEAN_WHOLE * full
     lean = math.degrees(tilt) if tilt > math.radians(params.max_angle_deg) + 1e-9 else 0.0
-    bad = (status == 0) & whole & ((err > 0.045) | (ang > lean + params.max_angle_deg - 0.5))
-    if not bad.any():
+    bad_at = (status == 0) & whole & ((err > 0.045) | (ang > lean + params.max_angle_deg - 0.5))
+    if not bad_at.any():
         return runs
-    return [(s0 + k, s0 + j, Q[k:j]) for s0, s1, Q in runs for k, j in _spans(~bad[s0:s1]) if j - k >= 5]
+    # each sample takes the verdicts of the checked samples on either side of it
+    pos = np.searchsorted(at, np.arange(n))
+    hi = np.clip(pos, 0, len(at) - 1)
+    lo = np.clip(np.where(at[hi] == np.arange(n), hi, pos - 1), 0, len(at) - 1)
+    bad = bad_at[lo] | bad_at[hi]
+    return [(s0 + a, s0 + b, Q[a:b]) for s0, s1, Q in runs for a, b in _spans(~bad[s0:s1]) if b - a >= 5]
 
 
 def _embed_missed(s: float, missed: list[float] | None, spacing: float, s_range: tuple[float, float],
@@ -547,7 +563,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     leans = _lean_tilts(params)  # beyond the allowed angle, up the wall, where nothing else reaches
     surface_cache: list = []
 
-    def lean_surface() -> tuple:
+    def verifier_surface() -> tuple:
         """The areas' own surface as the verifier sees it (built when a lean is first tried)."""
         if not surface_cache:
             pts = np.concatenate([a.points for a in areas])
@@ -609,12 +625,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 toward = mount if tilt <= m_a else sp.surface + np.array([0.0, 0.0, 1.0])
                 O_noz, A = _nozzle_targets(sp, params.standoff, tilt, toward)
                 runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
-                if tilt >= tilts[-1] and runs:
-                    # the last lean within the allowed angle (9 deg) and every one beyond it
-                    # are cut where the jet would break the verifier's tolerances (the
-                    # RoBetArme panel: 36 of 403 spray samples at 10-11 deg uncut, none cut,
-                    # the arm's unreachable share 22 -> 29 %)
-                    runs = _lean_runs(runs, O_noz, A, lean_surface(), tilt, params)
+                if runs:
+                    runs = _tolerance_runs(runs, O_noz, A, verifier_surface(), tilt, params)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:
                     best = (covered, tilt, O_noz, runs)

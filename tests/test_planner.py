@@ -492,3 +492,29 @@ def test_the_verifier_judges_a_footprint_by_the_normals_that_face_its_way():
     assert np.all(status == 0)
     assert np.all(ang < 1.0), ang  # a plain mean of every normal read 15-25 deg
     assert np.all(err < 0.025), err
+
+
+def test_a_pass_is_cut_where_its_footprint_would_break_the_tolerances():
+    """Targets over a 20 cm ledge on the rock are left out; those beside it, checked or not, are kept."""
+    from scipy.spatial import cKDTree
+
+    from planner.plan import _tolerance_runs
+    from planner.verify import surface_stats
+
+    g = np.arange(-1.5, 1.5, 0.03)
+    P = np.c_[np.stack(np.meshgrid(g, g), -1).reshape(-1, 2), np.zeros(len(g) ** 2)]
+    P[(P[:, 0] > 0.2) & (P[:, 0] < 0.8), 2] = 0.2  # a ledge 20 cm proud of the rock
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    tree = cKDTree(P)
+    params = SprayParams()
+    x = np.arange(-1.0, 1.4001, params.sample_step)
+    O = np.c_[x, np.zeros_like(x), np.full_like(x, params.standoff)]
+    A = np.tile([0.0, 0.0, -1.0], (len(x), 1))
+    runs = _tolerance_runs([(0, len(x), np.zeros((len(x), 1)))], O, A, (tree, P, N, *surface_stats(tree, P, 0.15)),
+                           0.0, params)
+    kept = np.zeros(len(x), bool)
+    for a, b, Q in runs:
+        kept[a:b] = True
+        assert len(Q) == b - a
+    assert kept[np.abs(x - 0.5) < 0.3].sum() == 0  # over the ledge: 20 cm off the standoff
+    assert kept[x < -0.15].all() and kept[x > 1.15].all()  # a footprint (30 cm) or more beside it
