@@ -625,7 +625,14 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 toward = mount if tilt <= m_a else sp.surface + np.array([0.0, 0.0, 1.0])
                 O_noz, A = _nozzle_targets(sp, params.standoff, tilt, toward)
                 runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
-                if runs:
+                if runs and tilt >= tilts[-1]:
+                    # The last lean within the allowed angle (9 deg) and every one beyond it are
+                    # cut where the jet would break the verifier's tolerances (RoBetArme panel:
+                    # 36 of 403 samples read 10-11 deg uncut). Cutting every pass so was tried:
+                    # the real mine section 1.5 / 1.1 % off the band / over 10 deg against
+                    # 4.3 / 2.9 %, but 1.05 m^2 of its 12.8 left unsprayed (0.68), and the
+                    # large_overbreak demo's bays 1-3 fell from 89.4 / 95.4 / 81.3 % within
+                    # +-10 % to 86.0 / 90.1 / 73.8 %: rough rock is what shotcrete is for.
                     runs = _tolerance_runs(runs, O_noz, A, verifier_surface(), tilt, params)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:

@@ -50,16 +50,14 @@ def test_mine_section_with_two_arch_planes(boom):
     assert rep.violations["velocity"] == rep.violations["acceleration"] == rep.violations["jerk"] == 0
     assert rep.violations["position"] == 0 and rep.violations["keep_off"] == 0
     # Raw, unsprayed rock is rougher than the footprint: on the last 1.5 m of the lower walls
-    # the footprints are blobs of rubble (points scatter 8-10 cm about their plane). The
-    # planner leaves out the samples whose footprint plane would break the tolerances there,
-    # checked every 6 cm; a few between or beside them still read off, because on rubble a
-    # centimetre's move of the axis changes which points the footprint holds (measured:
-    # 1.5 % off the band, 1.1 % over 10 deg or over a planned lean + 10 deg, 1.05 of 12.8 m^2
-    # unreachable; 9.3 % and 13.9 % before the normals faced the rig across the axis, the
-    # verifier's footprint planes left out normals facing elsewhere and every pass was cut to
-    # the tolerances).
-    assert rep.violations["standoff"] <= 0.03 * rep.spray_samples, rep.summary()
-    assert rep.violations["angle"] <= 0.03 * rep.spray_samples, rep.summary()
+    # the footprints are blobs of rubble (points scatter 8-10 cm about their plane), and the
+    # nozzle, following the smoothed surface, meets some of them off the band or at a steep
+    # facet, some in planned leans up the wall (measured: 4.4 % off the band, 3.0 % over 10 deg
+    # or over a planned lean + 10 deg, 0.69 of 12.8 m^2 unreachable; 9.3 % and 13.9 % before
+    # the normals faced the rig across the axis and the verifier's footprint planes left out
+    # the normals facing elsewhere). Those parts are sprayed, not cut: see planner/plan.py.
+    assert rep.violations["standoff"] <= 0.06 * rep.spray_samples, rep.summary()
+    assert rep.violations["angle"] <= 0.05 * rep.spray_samples, rep.summary()
     assert rep.spray_samples > 500
     lost = bay.unreachable_m2
     assert lost < 0.15 * bay.area_m2  # nearly all of the real roadway section is sprayed
