@@ -81,6 +81,27 @@ class JointTrajectory:
         """Time with the spray on [s]."""
         return float(np.count_nonzero(self.spray_on) * self.dt)
 
+    def then(self, other: JointTrajectory) -> JointTrajectory:
+        """Join ``other`` after this trajectory; it must start at rest where this one ends.
+
+        Same joints and ``dt``; ``other``'s first sample (this one's last) is not repeated, its
+        ``leaned`` intervals are shifted in time; the spray block and limits are this one's.
+        """
+        if other.joint_names != self.joint_names or abs(other.dt - self.dt) > 1e-12:
+            raise BadInput("trajectory", "can only join trajectories of the same joints and dt")
+        if (np.max(np.abs(other.positions[0] - self.positions[-1])) > 1e-6
+                or np.any(np.abs(self.velocities[-1]) > 1e-9) or np.any(np.abs(other.velocities[0]) > 1e-9)):
+            raise BadInput("trajectory", "the second trajectory must start at rest where the first ends")
+        t0 = float(self.time_from_start[-1])
+        n = len(self.time_from_start) + len(other.time_from_start) - 1
+        return JointTrajectory(
+            self.joint_names, self.dt, np.arange(n) * self.dt,
+            np.concatenate([self.positions, other.positions[1:]]),
+            np.concatenate([self.velocities, other.velocities[1:]]),
+            np.concatenate([self.accelerations, other.accelerations[1:]]),
+            np.concatenate([self.spray_on, other.spray_on[1:]]), dict(self.spray), dict(self.limits),
+            self.leaned + tuple((a + t0, b + t0, d) for a, b, d in other.leaned))
+
     def to_json(self) -> dict:
         """The trajectory.json object of ARCHITECTURE.md."""
         pts = [{"time_from_start": round(float(t), 6),

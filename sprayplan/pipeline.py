@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict
+from dataclasses import replace as dc_replace
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,9 @@ def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarr
     A = (ds[:, None] * dx[None, :]).reshape(-1)
     R, t = T_base_world[:3, :3], T_base_world[:3, 3]
     return P @ R.T + t, N @ R.T, A
+
+
+_SEAM_ID0 = 1000  # area ids of the bays in the touch-up plan's seam passes (patches count from 0)
 
 
 def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray, target: float,
@@ -221,36 +225,69 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                        "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,
                        "measured_p95_error_mm": round(float(np.percentile(err, 95)) * 1e3, 2) if len(err) else None,
                        "touch_up_areas": len(t_areas), "deficit_m": round(deficit, 4)}
+        from planner.coverage import Coverage, nozzle_poses
+        from planner.seams import seam_passes, seam_raster
+
+        def predicted(cov_now, total, extra_traj):
+            """The lining after ``extra_traj`` on top of ``cov_now`` (``total``: the whole touch-up)."""
+            extra = simulate_coverage(extra_traj, robot, P, N, A, bays_base, params.target_thickness)
+            thick = cov_now.thickness + extra.thickness
+            return _restat(Coverage(thick, cov.bays, cov.target_thickness, traj.duration + total.duration),
+                           P, A, bays_base, params, traj, total)
+
+        def share(c) -> float:
+            return float(np.mean([b.within_10pct for b in c.bays]))
+
         cov2 = cov
         traj2 = None
+        # a patch lies inside lining that is already there: no overlap past its edges (a patch
+        # is bounded by its own extent, not by arches: no flange to run over)
+        p2 = params.replace(target_thickness=max(deficit, 0.005), embed_arches=False, overrun=0.0,
+                            layer_max=max(deficit, 0.005), foot_overrun_factor=0.0, seam_overlap_factor=0.0)
         if t_areas and deficit > 0.002:
-            # a patch lies inside lining that is already there: no overlap past its edges
-            # (a patch is bounded by its own extent, not by arches: no flange to run over)
-            p2 = params.replace(target_thickness=max(deficit, 0.005), embed_arches=False, overrun=0.0,
-                                layer_max=max(deficit, 0.005), foot_overrun_factor=0.0, seam_overlap_factor=0.0)
             try:
-                plan2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts)
-                traj2 = plan2.trajectory
-                extra = simulate_coverage(traj2, robot, P, N, A, bays_base, params.target_thickness)
-                from planner.coverage import Coverage
-
-                thick = cov.thickness + extra.thickness
-                cand = _restat(Coverage(thick, cov.bays, cov.target_thickness, traj.duration + traj2.duration),
-                               P, A, bays_base, params, traj, traj2)
+                t2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts).trajectory
+                cand = predicted(cov, t2, t2)
                 # The deposition model predicts the touch-up before the boom moves: keep it only
                 # if it makes the lining more uniform.
-                before_share = np.mean([b.within_10pct for b in cov.bays])
-                after_share = np.mean([b.within_10pct for b in cand.bays])
-                out_d["predicted_within_10pct"] = [round(before_share, 4), round(after_share, 4)]
+                out_d["predicted_within_10pct"] = [round(share(cov), 4), round(share(cand), 4)]
                 out_d["predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
                                                           for c in (cov, cand)]
-                if after_share > before_share:
-                    cov2 = cand
+                if share(cand) > share(cov):
+                    cov2, traj2 = cand, t2
                 else:
-                    out_d["touch_up_rejected"] = "predicted to make the lining less uniform"
-                    traj2 = None
+                    out_d["patches_rejected"] = "predicted to make the lining less uniform"
             except SprayplanError as e:
                 out_d["touch_up_error"] = str(e)
+        # The strips along the job's end arches lie behind their flanges, where no scan
+        # measures: the deposition model says what they lack, on the perceived bays, from the
+        # job's nozzle poses so far (planner/seams.py).
+        poses = [nozzle_poses(t, robot)[:2] for t in (traj, traj2) if t is not None]
+        seam_src = [dc_replace(a, id=_SEAM_ID0 + k) for k, a in enumerate(areas)]
+        seams = seam_passes(seam_src, np.concatenate([o for o, _ in poses]), np.concatenate([a for _, a in poses]),
+                            traj.dt, params)
+        out_d["seam_passes"] = [sp.as_dict() for sp in seams]
+        if seams:
+            used = {sp.area_id for sp in seams}
+            try:
+                # from where the patches' touch-up ends; a seam pass runs at its own speed and
+                # does not spray through a turn
+                t3 = plan_areas([a for a in seam_src if a.id in used], robot,
+                                p2.replace(spray_turnarounds=False),
+                                home=None if traj2 is None else traj2.positions[-1],
+                                keep_off_points=before_pts, raster=seam_raster(seams)).trajectory
+                total = t3 if traj2 is None else traj2.then(t3)
+                cand = predicted(cov2, total, t3)
+                out_d["seams_predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
+                                                                for c in (cov2, cand)]
+                if share(cand) > share(cov2):
+                    cov2, traj2 = cand, total
+                else:
+                    out_d["seams_rejected"] = "predicted to make the lining less uniform"
+            except SprayplanError as e:
+                out_d["seam_error"] = str(e)
+        if traj2 is None and ("patches_rejected" in out_d or "seams_rejected" in out_d):
+            out_d["touch_up_rejected"] = "predicted to make the lining less uniform"
         return measured, out_d, cov2, traj2
 
     measured, loop, cov_after, traj2 = st.run("closed loop", closed_loop)

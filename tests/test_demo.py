@@ -56,6 +56,14 @@ def test_demo_writes_every_file(run_dir):
     # missed the efficiency below)
     cov = json.loads((run_dir / "coverage.json").read_text())
     assert [b["within_10pct"] >= 0.9 for b in cov["bays"]] == [True] * 3, cov["bays"]
+    # and after it at least 95 %: the seam passes along the job's two end arches fill the strip
+    # behind their flanges, which the comb's edge leaves at two thirds of the target and no
+    # scan measures (measured 97.3 / 99.0 / 96.9 %; without them 90.5 / 99.0 / 90.2 %)
+    after = cov["after_touch_up"]["bays"]
+    assert [b["within_10pct"] >= 0.95 for b in after] == [True] * 3, after
+    seams = m["closed_loop"]["seam_passes"]
+    assert sorted(round(s["arch_x"]) for s in seams) == [9, 12]  # base_link x of the end arches
+    assert all(s["predicted_within_10pct"][1] > s["predicted_within_10pct"][0] + 0.1 for s in seams), seams
     # issue 7's spray efficiency per bay on the default scene, at least 0.90 (measured 0.910 /
     # 0.946 / 0.906; 0.893 / 0.949 / 0.891 at seam_embed_factor 1.4), and issue 8's for the job
     assert [b["efficiency"] >= 0.9 for b in m["plan"]["bays"]] == [True] * 3, m["plan"]["bays"]

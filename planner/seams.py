@@ -1,0 +1,159 @@
+"""Seam touch-up: the strip along an arch that ends the job, predicted by the deposition model.
+
+A bay's lining runs over half of each bounding arch. Where an arch is shared, both bays'
+lines meet over it; where it ends the job, nothing lays past it, and the edge of the comb of
+Gaussian passes leaves the strip under the flange's outer half thin: on the default demo the
+arch's middle line holds 66-68 mm of 100, the whole lack between the end bays' 90 % and 95 %
+within +-10 %. No scan measures that strip (the LiDAR sees the flange before and after), so
+the closed loop takes it from the deposition model: the trajectory's nozzle poses on the
+bay's own surface, its profile continued to the arch's middle. A pass along the arch,
+``offset`` outside its middle, at the speed that lays what the strip lacks, fills it; both
+are chosen on that prediction (``seam_passes``), and a pass that would not make the strip
+more even is not planned.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.area import SprayArea
+from planner.coverage import deposit
+from planner.params import SprayParams
+from planner.raster import SprayPass, _smooth
+from planner.surface import ProfileSurface, fit_surface
+
+__all__ = ["SeamPass", "job_end_arches", "seam_passes", "seam_raster"]
+
+_OFFSETS = (0.0, 0.5, 1.0, 1.5)  # pass offsets outside the arch's middle tried, in sigma_ref
+
+
+@dataclass(frozen=True)
+class SeamPass:
+    """A touch-up pass along an arch that ends the job.
+
+    Attributes:
+        area_id: the bay whose outer arch it runs along.
+        x: where it runs, along the bay's surface axis [m] (``offset`` outside the arch's middle).
+        arch_x: the arch's middle along that axis [m]; outward: +1 if the job lies at lower x.
+        speed: nozzle speed [m/s]; within_before, within_after: predicted share of the strip
+            (the arch's middle to ``depth`` inside it) within +-10 % of the target.
+        lack_mm: the strip's median lack at the arch's middle before the pass [mm].
+    """
+
+    area_id: int
+    x: float
+    arch_x: float
+    outward: float
+    speed: float
+    within_before: float
+    within_after: float
+    lack_mm: float
+
+    def as_dict(self) -> dict:
+        """JSON-ready summary (metrics.json's ``closed_loop.seam_passes``)."""
+        return {"area": self.area_id, "arch_x": round(self.arch_x, 3), "pass_x": round(self.x, 3),
+                "speed_m_s": round(self.speed, 4), "lack_mm": round(self.lack_mm, 1),
+                "predicted_within_10pct": [round(self.within_before, 4), round(self.within_after, 4)]}
+
+
+def job_end_arches(areas: Sequence[SprayArea], surfs: Sequence[ProfileSurface], overrun: float
+                   ) -> list[tuple[int, float, float]]:
+    """(index of the area, arch middle along its axis, outward sign) of every arch that ends the job.
+
+    An arch is shared when another area's arch lies within a flange and 10 cm of it, the rule
+    the planner uses to let neighbouring bays' lines meet there.
+    """
+    from planner.plan import _arch_coordinates
+
+    coords = [_arch_coordinates(a, s) for a, s in zip(areas, surfs, strict=True)]
+    share = 2 * overrun + 0.1
+    out = []
+    for i, (c0, c1) in enumerate(coords):
+        others = [c for j, cc in enumerate(coords) if j != i for c in cc]
+        for c, outward in ((c0, -1.0), (c1, 1.0)):
+            if not any(abs(c - o) < share for o in others):
+                out.append((i, float(c), outward))
+    return out
+
+
+def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: float, params: SprayParams,
+                depth: float | None = None, row_step: float = 0.05, s_step: float = 0.1,
+                min_gain: float = 0.02, tolerance: float = 0.01) -> list[SeamPass]:
+    """The touch-up passes that even the strips along the job's end arches, from the model.
+
+    ``O``, ``A``: the spray-on nozzle poses of the job so far, each held ``dt`` [s]. For each
+    arch that ends the job, the thickness they lay is predicted on the bay's surface from the
+    arch's middle to ``depth`` (default 3 sigma_ref) inside it, rows ``row_step`` apart, every
+    ``s_step`` along the profile. A pass at each offset of ``_OFFSETS`` adds a Gaussian band
+    across the arch (the footprint's profile across a straight pass); its speed is chosen to
+    make the most of the strip within +-10 %; of the passes within ``tolerance`` of the best
+    share, the fastest is kept, when it lifts that share by ``min_gain`` or more.
+    """
+    sig = params.sigma_ref
+    depth = 3 * sig if depth is None else depth
+    T = params.target_thickness
+    surfs = [fit_surface(a.points, a.normals, a.arch_planes) for a in areas]
+    rows = np.arange(0.0, depth + 1e-9, row_step)
+    out = []
+    for i, c, outward in job_end_arches(areas, surfs, params.overrun):
+        surf = surfs[i]
+        s = np.arange(surf.s_range[0] + 0.5 * s_step, surf.s_range[1], s_step)
+        X, S = np.meshgrid(c - outward * rows, s, indexing="ij")
+        P, N = surf.sample(X.ravel(), S.ravel(), max(sig, 2 * params.sample_step), 2 * sig)
+        t0 = deposit(P, N, O, A, dt, params.flow_rate_m3_s, params.rebound, sig, params.standoff)
+        t0 = t0.reshape(X.shape)
+        w = np.ones(len(rows))
+        w[0] = 0.5  # the arch's middle is the bay's boundary: half its cell is the bay's
+        W = np.broadcast_to(w[:, None], t0.shape)
+        base = _within(t0, W, T)
+        q = (1 - params.rebound) * params.flow_rate_m3_s
+        tried = []
+        for f in _OFFSETS:
+            d = f * sig
+            shape = np.exp(-((rows + d) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
+            for v in np.geomspace(params.min_speed, params.max_speed, 60):
+                tried.append((_within(t0 + (q / v) * shape[:, None], W, T), d, float(v)))
+        top = max(t[0] for t in tried)
+        if top < base + min_gain:
+            continue
+        # of the passes within ``tolerance`` of the best, the fastest: the least material and time
+        best = max((t for t in tried if t[0] >= top - tolerance), key=lambda t: t[2])
+        lack = float(np.median(T - t0[0])) * 1e3
+        out.append(SeamPass(areas[i].id, c + outward * best[1], c, outward, best[2], base, best[0], lack))
+    return out
+
+
+def _within(t: np.ndarray, W: np.ndarray, target: float) -> float:
+    return float(np.sum(W * (np.abs(t - target) <= 0.1 * target)) / np.sum(W))
+
+
+def seam_raster(seams: Sequence[SeamPass]):
+    """A raster for ``plan_areas``: each seam pass along the profile, each wall from its foot up.
+
+    Each seam of an area is its own layer, so that its speed is its own.
+    """
+    by_area: dict[int, list[SeamPass]] = {}
+    for sp in seams:
+        by_area.setdefault(sp.area_id, []).append(sp)
+
+    def raster(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float], params: SprayParams
+               ) -> list[SprayPass]:
+        step = params.sample_step
+        ns = max(int(np.ceil(surf.profile_length / step)), 1) + 1
+        s_line = np.linspace(surf.s_range[0], surf.s_range[1], ns)
+        out = []
+        for layer, seam in enumerate(by_area.get(area_id, [])):
+            for side in (s_line[s_line <= surf.s_apex], s_line[s_line > surf.s_apex][::-1]):
+                if len(side) < 2:
+                    continue
+                P, N = surf.sample(np.full(len(side), seam.x), side, max(params.sigma_ref, 2 * step),
+                                   2 * params.sigma_ref)
+                P, N = _smooth(P, N, step, max(params.smoothing, params.sigma_ref))
+                out.append(SprayPass(area_id, "line", layer, P, N, seam.speed, float("nan")))
+        return out
+
+    return raster

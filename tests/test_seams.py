@@ -1,0 +1,90 @@
+"""Seam touch-up passes along the arches that end a job, and joining trajectories."""
+
+import numpy as np
+import pytest
+
+from kinematics import BadInput
+from planner import SprayParams, fit_surface, plan_areas, verify
+from planner.coverage import deposit, nozzle_poses
+from planner.seams import job_end_arches, seam_passes, seam_raster
+from tests.planner_data import synth_bay
+
+
+@pytest.fixture(scope="module")
+def job(boom):
+    """One bay, both of its arches ending the job, planned with the defaults."""
+    bay = synth_bay(10.075, 10.925)
+    return bay, plan_areas([bay], boom, SprayParams())
+
+
+def _strip(bay, traj, robot, p, x_arch, inward, extra=None):
+    """Thickness on the bay's surface from the arch's middle to 0.45 m inside it (rows, s)."""
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    rows = np.arange(0.0, 0.451, 0.05)
+    s = np.arange(0.05, surf.s_range[1], 0.1)
+    X, S = np.meshgrid(x_arch + inward * rows, s, indexing="ij")
+    P, N = surf.sample(X.ravel(), S.ravel(), 0.15, 0.3)
+    t = 0.0
+    for tr in [traj] + ([extra] if extra is not None else []):
+        O, A, _ = nozzle_poses(tr, robot)
+        t = t + deposit(P, N, O, A, tr.dt, p.flow_rate_m3_s, p.rebound, p.sigma_ref, p.standoff)
+    return t.reshape(X.shape)
+
+
+def test_only_the_arches_that_end_the_job_are_seams():
+    p = SprayParams()
+    bays = [synth_bay(10.075 + k, 10.925 + k, k) for k in range(3)]
+    surfs = [fit_surface(b.points, b.normals, b.arch_planes) for b in bays]
+    ends = job_end_arches(bays, surfs, p.overrun)
+    assert [(i, round(c, 3), o) for i, c, o in ends] == [(0, 10.0, -1.0), (2, 13.0, 1.0)]
+
+
+def test_a_seam_pass_fills_the_strip_behind_the_flange_the_comb_leaves_thin(boom, job):
+    bay, res = job
+    p = SprayParams()
+    O, A, _ = nozzle_poses(res.trajectory, boom)
+    seams = seam_passes([bay], O, A, res.trajectory.dt, p)
+    assert sorted(s.outward for s in seams) == [-1.0, 1.0]  # both arches end this job
+    for s in seams:
+        # the comb's edge lays about two thirds of the target at the arch's middle
+        assert 15 < s.lack_mm < 50, s
+        assert s.within_after > s.within_before + 0.1, s
+        assert p.min_speed <= s.speed <= p.max_speed
+        assert (s.x - s.arch_x) * s.outward >= 0  # the pass runs at or outside the arch's middle
+    # planned and run: the predicted gain is real on the bay's own surface, and the touch-up
+    # verifies like any trajectory
+    p3 = p.replace(embed_arches=False, overrun=0.0, foot_overrun_factor=0.0, spray_turnarounds=False)
+    t3 = plan_areas([bay], boom, p3, raster=seam_raster(seams)).trajectory
+    rep = verify(t3, boom, bay.points, bay.normals, geometry_stride=3)
+    for k in ("position", "velocity", "acceleration", "jerk", "keep_off"):
+        assert rep.violations[k] == 0, rep.summary()
+    T = p.target_thickness
+    for s in seams:
+        before = _strip(bay, res.trajectory, boom, p, s.arch_x, -s.outward)
+        after = _strip(bay, res.trajectory, boom, p, s.arch_x, -s.outward, t3)
+        mid_before, mid_after = np.median(before[0]), np.median(after[0])
+        assert mid_before < 0.85 * T and 0.9 * T <= mid_after <= 1.1 * T, (mid_before, mid_after)
+        inside = lambda t: np.mean(np.abs(t - T) <= 0.1 * T)  # noqa: E731
+        assert inside(after) > inside(before) + 0.1
+
+
+def test_no_seam_pass_where_one_cannot_make_the_strip_more_even(boom, job):
+    bay, res = job
+    O, A, _ = nozzle_poses(res.trajectory, boom)
+    # judged against half the target, the strip is already too thick: a pass only adds
+    assert seam_passes([bay], O, A, res.trajectory.dt, SprayParams(target_thickness=0.05, layer_max=0.05)) == []
+
+
+def test_joining_trajectories(boom, job):
+    _, res = job
+    t = res.trajectory
+    both = t.then(t)  # it ends at rest where it starts
+    assert len(both.time_from_start) == 2 * len(t.time_from_start) - 1
+    assert both.duration == pytest.approx(2 * t.duration)
+    assert np.array_equal(both.positions[len(t.positions):], t.positions[1:])
+    assert len(both.leaned) == 2 * len(t.leaned)
+    assert verify(both, boom).violations["velocity"] == 0
+    moved = type(t)(t.joint_names, t.dt, t.time_from_start, t.positions + 0.01, t.velocities, t.accelerations,
+                    t.spray_on, t.spray, t.limits)
+    with pytest.raises(BadInput, match="at rest where the first ends"):
+        t.then(moved)
