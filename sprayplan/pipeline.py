@@ -238,6 +238,21 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         def share(c) -> float:
             return float(np.mean([b.within_10pct for b in c.bays]))
 
+        def keep_if_better(part: str, cov_now, total, extra) -> bool:
+            """Keep ``total`` (the touch-up so far) if ``extra`` on ``cov_now`` evens the lining.
+
+            The deposition model predicts the touch-up before the boom moves.
+            """
+            nonlocal cov2, traj2
+            cand = predicted(cov_now, total, extra)
+            out_d[f"{part}predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
+                                                             for c in (cov_now, cand)]
+            if share(cand) > share(cov_now):
+                cov2, traj2 = cand, total
+                return True
+            out_d[f"{part or 'patches_'}rejected"] = "predicted to make the lining less uniform"
+            return False
+
         cov2 = cov
         traj2 = None
         # a patch lies inside lining that is already there: no overlap past its edges (a patch
@@ -247,16 +262,9 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         if t_areas and deficit > 0.002:
             try:
                 t2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts).trajectory
-                cand = predicted(cov, t2, t2)
-                # The deposition model predicts the touch-up before the boom moves: keep it only
-                # if it makes the lining more uniform.
-                out_d["predicted_within_10pct"] = [round(share(cov), 4), round(share(cand), 4)]
-                out_d["predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
-                                                          for c in (cov, cand)]
-                if share(cand) > share(cov):
-                    cov2, traj2 = cand, t2
-                else:
-                    out_d["patches_rejected"] = "predicted to make the lining less uniform"
+                keep_if_better("", cov, t2, t2)
+                out_d["predicted_within_10pct"] = [round(float(np.mean(b)), 4)
+                                                   for b in out_d["predicted_within_10pct_per_bay"]]
             except SprayplanError as e:
                 out_d["touch_up_error"] = str(e)
         # The strips along the job's end arches lie behind their flanges, where no scan
@@ -276,14 +284,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                                 p2.replace(spray_turnarounds=False),
                                 home=None if traj2 is None else traj2.positions[-1],
                                 keep_off_points=before_pts, raster=seam_raster(seams)).trajectory
-                total = t3 if traj2 is None else traj2.then(t3)
-                cand = predicted(cov2, total, t3)
-                out_d["seams_predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
-                                                                for c in (cov2, cand)]
-                if share(cand) > share(cov2):
-                    cov2, traj2 = cand, total
-                else:
-                    out_d["seams_rejected"] = "predicted to make the lining less uniform"
+                keep_if_better("seams_", cov2, t3 if traj2 is None else traj2.then(t3), t3)
             except SprayplanError as e:
                 out_d["seam_error"] = str(e)
         if traj2 is None and ("patches_rejected" in out_d or "seams_rejected" in out_d):
