@@ -82,7 +82,8 @@ def test_joining_trajectories(boom, job):
     assert len(both.time_from_start) == 2 * len(t.time_from_start) - 1
     assert both.duration == pytest.approx(2 * t.duration)
     assert np.array_equal(both.positions[len(t.positions):], t.positions[1:])
-    assert len(both.leaned) == 2 * len(t.leaned)
+    assert len(t.leaned) and len(both.leaned) == 2 * len(t.leaned)  # the bay's feet are leaned
+    assert both.leaned[len(t.leaned)][0] == pytest.approx(t.leaned[0][0] + t.duration)  # shifted in time
     assert verify(both, boom).violations["velocity"] == 0
     moved = type(t)(t.joint_names, t.dt, t.time_from_start, t.positions + 0.01, t.velocities, t.accelerations,
                     t.spray_on, t.spray, t.limits)
