@@ -26,7 +26,7 @@ from planner.params import SprayParams
 from planner.raster import SprayPass, _smooth
 from planner.surface import ProfileSurface, fit_surface
 
-__all__ = ["SeamPass", "job_end_arches", "seam_passes", "seam_raster"]
+__all__ = ["SeamPass", "job_end_arches", "plan_seam_passes", "seam_passes", "seam_raster"]
 
 _OFFSETS = (0.0, 0.5, 1.0, 1.5)  # pass offsets outside the arch's middle tried, in sigma_ref
 
@@ -157,3 +157,27 @@ def seam_raster(seams: Sequence[SeamPass]):
         return out
 
     return raster
+
+
+def plan_seam_passes(areas: Sequence[SprayArea], robot, params: SprayParams, trajs: Sequence,
+                     keep_off_points: np.ndarray | None = None):
+    """The seam passes the job ``trajs`` (its trajectories so far, in order) leaves to plan.
+
+    Returns the passes and their trajectory, which starts at rest where the last of ``trajs``
+    ends (None when no pass is needed). Touch-up parameters: no arch embedding, overrun, foot
+    or seam overlap, and no spray through a turn.
+    """
+    from planner.coverage import nozzle_poses
+    from planner.plan import plan_areas
+
+    poses = [nozzle_poses(t, robot)[:2] for t in trajs]
+    seams = seam_passes(areas, np.concatenate([o for o, _ in poses]), np.concatenate([a for _, a in poses]),
+                        trajs[0].dt, params)
+    if not seams:
+        return seams, None
+    used = {sp.area_id for sp in seams}
+    p = params.replace(embed_arches=False, overrun=0.0, foot_overrun_factor=0.0, seam_overlap_factor=0.0,
+                       spray_turnarounds=False)
+    res = plan_areas([a for a in areas if a.id in used], robot, p, home=trajs[-1].positions[-1],
+                     keep_off_points=keep_off_points, raster=seam_raster(seams))
+    return seams, res.trajectory

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict
-from dataclasses import replace as dc_replace
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +30,6 @@ def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarr
     A = (ds[:, None] * dx[None, :]).reshape(-1)
     R, t = T_base_world[:3, :3], T_base_world[:3, 3]
     return P @ R.T + t, N @ R.T, A
-
-
-_SEAM_ID0 = 1000  # area ids of the bays in the touch-up plan's seam passes (patches count from 0)
 
 
 def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray, target: float,
@@ -225,8 +221,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                        "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,
                        "measured_p95_error_mm": round(float(np.percentile(err, 95)) * 1e3, 2) if len(err) else None,
                        "touch_up_areas": len(t_areas), "deficit_m": round(deficit, 4)}
-        from planner.coverage import Coverage, nozzle_poses
-        from planner.seams import seam_passes, seam_raster
+        from planner.coverage import Coverage
+        from planner.seams import plan_seam_passes
 
         def predicted(cov_now, total, extra_traj):
             """The lining after ``extra_traj`` on top of ``cov_now`` (``total``: the whole touch-up)."""
@@ -269,24 +265,15 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                 out_d["touch_up_error"] = str(e)
         # The strips along the job's end arches lie behind their flanges, where no scan
         # measures: the deposition model says what they lack, on the perceived bays, from the
-        # job's nozzle poses so far (planner/seams.py).
-        poses = [nozzle_poses(t, robot)[:2] for t in (traj, traj2) if t is not None]
-        seam_src = [dc_replace(a, id=_SEAM_ID0 + k) for k, a in enumerate(areas)]
-        seams = seam_passes(seam_src, np.concatenate([o for o, _ in poses]), np.concatenate([a for _, a in poses]),
-                            traj.dt, params)
-        out_d["seam_passes"] = [sp.as_dict() for sp in seams]
-        if seams:
-            used = {sp.area_id for sp in seams}
-            try:
-                # from where the patches' touch-up ends; a seam pass runs at its own speed and
-                # does not spray through a turn
-                t3 = plan_areas([a for a in seam_src if a.id in used], robot,
-                                p2.replace(spray_turnarounds=False),
-                                home=None if traj2 is None else traj2.positions[-1],
-                                keep_off_points=before_pts, raster=seam_raster(seams)).trajectory
+        # job's nozzle poses so far (planner/seams.py); the passes start where the job so far ends.
+        try:
+            done = [t for t in (traj, traj2) if t is not None]
+            seams, t3 = plan_seam_passes(areas, robot, params, done, keep_off_points=before_pts)
+            out_d["seam_passes"] = [sp.as_dict() for sp in seams]
+            if t3 is not None:
                 keep_if_better("seams_", cov2, t3 if traj2 is None else traj2.then(t3), t3)
-            except SprayplanError as e:
-                out_d["seam_error"] = str(e)
+        except SprayplanError as e:
+            out_d["seam_error"] = str(e)
         if traj2 is None and ("patches_rejected" in out_d or "seams_rejected" in out_d):
             out_d["touch_up_rejected"] = "predicted to make the lining less uniform"
         return measured, out_d, cov2, traj2

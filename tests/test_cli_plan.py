@@ -44,6 +44,25 @@ def test_plan_and_verify_a_bay(tmp_path):
     assert r.returncode == 1 and r.stdout.startswith("FAILED")
 
 
+def test_plan_writes_the_seam_passes_to_run_after_the_job(tmp_path):
+    """Both arches of a one-bay job end it: the strip behind each flange gets a pass of its own."""
+    areas = tmp_path / "spray_areas.json"
+    areas.write_text(json.dumps(areas_to_json([synth_bay(11.075, 11.925)])))
+    out, seams = tmp_path / "t.json", tmp_path / "seams.json"
+    r = sprayplan("plan", areas, "--out", out, "--seam-passes", seams)
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert r.stdout.count("seam pass along the arch") == 2
+    report = json.loads((tmp_path / "t_report.json").read_text())["seam_passes"]
+    assert [round(p["arch_x"], 2) for p in report["passes"]] == [11.0, 12.0]
+    assert all(p["predicted_within_10pct"][1] > p["predicted_within_10pct"][0] for p in report["passes"])
+    assert report["verify"]["ok"] and report["time_s"] > 0
+    job, touch = json.loads(out.read_text()), json.loads(seams.read_text())
+    assert touch["points"][0]["positions"] == job["points"][-1]["positions"]  # it starts where the job ends
+    assert sprayplan("verify", seams).returncode == 0
+    r = sprayplan("plan", areas, "--out", out, "--seam-passes", out)
+    assert r.returncode == 2 and "--seam-passes" in r.stderr
+
+
 def test_plan_bad_input(tmp_path):
     r = sprayplan("plan", tmp_path / "none.json", "--out", tmp_path / "t.json")
     assert r.returncode == 2 and "none.json" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -84,6 +84,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="arch positions along base_link x [m]: one area per pair of neighbours")
     p.add_argument("--out", type=Path, required=True, help="trajectory.json to write")
     p.add_argument("--csv", type=Path, default=None, help="also write the trajectory as CSV")
+    p.add_argument("--seam-passes", type=Path, default=None, metavar="TRAJ",
+                   help="also plan passes along the arches that end the job into this trajectory.json, "
+                        "to run after --out (it starts where that one ends): the strip behind such an "
+                        "arch's flange, which the bays' passes leave thin and no scan measures, from the "
+                        "deposition model")
     add_robot_args(p)
     add_spray_args(p)
     p.set_defaults(run=run)
@@ -147,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
     from sprayplan.progress import ProgressBar
 
     params = spray_params_from_args(args)
+    if args.seam_passes is not None and args.seam_passes.resolve() == args.out.resolve():
+        raise BadInput("--seam-passes", "must name another file than --out")
     robot = load_from_args(args)
     areas = _areas_from_args(args, robot, params.overrun)
     t0 = time.perf_counter()
@@ -161,12 +168,28 @@ def run(args: argparse.Namespace) -> int:
     rep = verify(result.trajectory, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
                  keep_off=params.keep_off, geometry_stride=2)
     views = _rescan_views(areas, robot, params)
+    seams, seam_traj, seam_rep = [], None, None
+    if args.seam_passes is not None:
+        from planner.seams import plan_seam_passes
+
+        seams, seam_traj = plan_seam_passes(areas, robot, params, [result.trajectory], keep_off_points=pts)
+        if seam_traj is not None:
+            seam_rep = verify(seam_traj, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
+                              keep_off=params.keep_off, geometry_stride=2)
     write_json_atomic(args.out, result.trajectory.to_json(), compact=True)
+    if seam_traj is not None:
+        write_json_atomic(args.seam_passes, seam_traj.to_json(), compact=True)
     report = {"plan_time_s": round(t_plan, 3), "total_time_s": result.total_time_s,
               "efficiency": round(result.efficiency, 4), "bays": [b.as_dict() for b in result.bays],
               "rescan_views": views,
               "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst},
               "spray": params.as_dict()}
+    if args.seam_passes is not None:
+        report["seam_passes"] = {"passes": [sp.as_dict() for sp in seams],
+                                 "file": str(args.seam_passes) if seam_traj is not None else None,
+                                 "time_s": seam_traj.duration if seam_traj is not None else 0.0,
+                                 "verify": None if seam_rep is None else
+                                 {"ok": seam_rep.ok, "violations": seam_rep.violations, "worst": seam_rep.worst}}
     report_path = args.out.with_name(args.out.stem + "_report.json")
     write_json_atomic(report_path, report)
     if args.csv:
@@ -188,8 +211,19 @@ def run(args: argparse.Namespace) -> int:
                  if v["joints"] is not None else "no pose of this robot aims the tool at it")
         print(f"      rescan bay {v['area_id']}: {v['area_m2']:.2f} m2 unmeasured around ({c}); {where}")
     print(rep.summary())
+    if args.seam_passes is not None:
+        for sp in seams:
+            print(f"      seam pass along the arch at x {sp.arch_x:.2f} m (bay {sp.area_id}): {sp.lack_mm:.0f} mm "
+                  f"short at its middle, a pass at x {sp.x:.2f} m at {sp.speed:.3f} m/s lifts its strip within "
+                  f"+-10 % from {100 * sp.within_before:.0f} to {100 * sp.within_after:.0f} % (predicted)")
+        if seam_traj is None:
+            print("      no seam pass needed: the arches that end the job are predicted even")
+        else:
+            print(f"seam passes: {seam_traj.duration:.1f} s, {seam_rep.summary().splitlines()[0]}")
+            print(f"wrote {args.seam_passes}")
     print(f"wrote {args.out} and {report_path}")
-    return 0 if rep.ok else 1
+    ok = rep.ok and (seam_rep is None or seam_rep.ok)
+    return 0 if ok else 1
 
 
 def _rescan_views(areas, robot, params) -> list[dict]:
