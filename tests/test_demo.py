@@ -82,6 +82,35 @@ def test_demo_writes_every_file(run_dir):
     assert "Looked again before planning" in html  # the rescan's patches and view joints
 
 
+def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so):
+    """The reference model by brute force over every spray sample of ``traj`` (a trajectory.json
+    dict) at rock grid points ``pick``, the rock normal from the grid neighbours, facing the
+    tunnel centre."""
+    ns, nx = G.shape[:2]
+    P = G.reshape(-1, 3)
+    noz = [_dh_nozzle(p["positions"]) for p in traj["points"] if p["spray_on"]]
+    O = np.array([o for o, _ in noz])
+    A = np.array([a for _, a in noz])
+    out = np.zeros(len(pick))
+    for i, k in enumerate(pick):
+        r_, c_ = divmod(int(k), nx)
+        t1 = G[min(r_ + 1, ns - 1), c_] - G[max(r_ - 1, 0), c_]
+        t2 = G[r_, min(c_ + 1, nx - 1)] - G[r_, max(c_ - 1, 0)]
+        n = np.cross(t1, t2)
+        n /= np.linalg.norm(n)
+        if n @ (np.array([P[k, 0], 0.0, 3.5]) - P[k]) < 0:
+            n = -n
+        v = P[k] - O
+        d = np.einsum("ij,ij->i", v, A)
+        ok = d > 0
+        r2 = np.einsum("ij,ij->i", v, v) - d * d
+        sg = sig_ref * np.maximum(d, 1e-9) / so
+        cos_t = np.maximum(-(v @ n) / np.linalg.norm(v, axis=1), 0)
+        rate = (1 - reb) * Q * np.exp(-r2 / (2 * sg * sg)) / (2 * np.pi * sg * sg) * cos_t
+        out[i] = np.sum(rate[ok]) * traj["dt"]
+    return out
+
+
 def _dh_nozzle(q):
     """Nozzle pose in base_link by the facts file's DH table, written out again here."""
     rows = [(q[0], 0.505, -0.235, math.pi / 2), (q[1] + math.pi / 2, 0, 0.355, math.pi / 2),
@@ -115,40 +144,28 @@ def test_coverage_agrees_with_an_independent_recomputation(run_dir):
     mid = np.flatnonzero((x > bay["x_range"][0] + 0.2) & (x < bay["x_range"][1] - 0.2))
     rng = np.random.default_rng(7)
     pick = rng.choice(mid, 40, replace=False)
-    # the rock normal: from the grid neighbours of the point, facing the tunnel centre
     G = P.reshape(ns, nx, 3)
-    noz = [_dh_nozzle(p["positions"]) for p in traj["points"] if p["spray_on"]]
-    O = np.array([o for o, _ in noz])
-    A = np.array([a for _, a in noz])
     Q, reb, sig_ref, so = sp["flow_rate_m3_s"], sp["rebound"], sp["sigma_ref"], sp["standoff"]
-    before = np.zeros(len(pick))
-    for i, k in enumerate(pick):
-        r_, c_ = divmod(int(k), nx)
-        t1 = G[min(r_ + 1, ns - 1), c_] - G[max(r_ - 1, 0), c_]
-        t2 = G[r_, min(c_ + 1, nx - 1)] - G[r_, max(c_ - 1, 0)]
-        n = np.cross(t1, t2)
-        n /= np.linalg.norm(n)
-        if n @ (np.array([P[k, 0], 0.0, 3.5]) - P[k]) < 0:
-            n = -n
-        v = P[k] - O
-        d = np.einsum("ij,ij->i", v, A)
-        ok = d > 0
-        r2 = np.einsum("ij,ij->i", v, v) - d * d
-        sg = sig_ref * np.maximum(d, 1e-9) / so
-        cos_t = np.maximum(-(v @ n) / np.linalg.norm(v, axis=1), 0)
-        rate = (1 - reb) * Q * np.exp(-r2 / (2 * sg * sg)) / (2 * np.pi * sg * sg) * cos_t
-        before[i] = np.sum(rate[ok]) * traj["dt"]
-    # thickness.ply holds the final field: the first pass's alone, or with a touch-up added
-    if m["closed_loop"].get("touch_up_rejected") or not m["closed_loop"].get("touch_up_time_s"):
-        # the shipped model uses the design-profile normals and a 4-sigma reach; this one the
-        # rock mesh's own normals and every sample: they agree closely, not bit for bit
-        rel = np.abs(thick[pick] - before) / np.maximum(before, 5e-3)
-        assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
-    else:
-        # a touch-up only adds: the final field is nowhere thinner than the first pass's, within
-        # the same agreement of the two models as above
-        short = (before - thick[pick]) / np.maximum(before, 5e-3)
-        assert np.median(np.maximum(short, 0.0)) < 0.03 and np.all(short < 0.25), short
+    before = _independent_thickness(G, pick, traj, Q, reb, sig_ref, so)
+    touch_file = run_dir / "trajectory_touch_up.json"
+    # thickness.ply holds the final field: the first pass's, plus the touch-up the loop kept
+    touch = json.loads(touch_file.read_text()) if touch_file.is_file() else None
+    final = before + (_independent_thickness(G, pick, touch, Q, reb, sig_ref, so) if touch else 0.0)
+    # the shipped model uses the design-profile normals and a 4-sigma reach; this one the rock
+    # mesh's own normals and every sample: they agree closely, not bit for bit
+    rel = np.abs(thick[pick] - final) / np.maximum(final, 5e-3)
+    assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
+    if touch:
+        # the strip along the job's first arch (the middle line of the rock grid there), which
+        # the seam passes fill: thin after the job, within +-10 % after the touch-up, recomputed
+        # from the two trajectory files alone (measured: 66.5 -> 91.7 mm median on the default demo)
+        x0 = cov["bays"][0]["x_range"][0]
+        seam = rng.choice(np.flatnonzero((np.abs(x - x0) < 1e-3) & (P[:, 2] > 1.0)), 30, replace=False)
+        t0 = _independent_thickness(G, seam, traj, Q, reb, sig_ref, so)
+        t1 = t0 + _independent_thickness(G, seam, touch, Q, reb, sig_ref, so)
+        T = cov["target_thickness"]
+        assert np.median(t0) < 0.8 * T and abs(np.median(t1) - T) <= 0.1 * T, (np.median(t0), np.median(t1))
+        assert np.median(np.abs(thick[seam] - t1) / t1) < 0.03
     # and the lower bound follows the documented formula from the bay's area
     assert bay["lower_bound_s"] == pytest.approx(bay["area_m2"] * cov["target_thickness"] / ((1 - reb) * Q), rel=1e-3)
 
