@@ -80,6 +80,7 @@ def test_demo_writes_every_file(run_dir):
     html = (run_dir / "report.html").read_text()
     assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
     assert "Looked again before planning" in html  # the rescan's patches and view joints
+    assert "Seam passes along the arches that end the job" in html and "Kept in the touch-up." in html
 
 
 def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so):
