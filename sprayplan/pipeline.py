@@ -234,16 +234,18 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         def share(c) -> float:
             return float(np.mean([b.within_10pct for b in c.bays]))
 
-        def keep_if_better(part: str, cov_now, total, extra) -> bool:
+        def keep_if_better(part: str, cov_now, total, extra, judge: bool = True) -> bool:
             """Keep ``total`` (the touch-up so far) if ``extra`` on ``cov_now`` evens the lining.
 
-            The deposition model predicts the touch-up before the boom moves.
+            The deposition model predicts the touch-up on the simulated rock before the boom
+            moves; with ``judge`` False the part is kept whatever that says (it was chosen on a
+            prediction of its own) and the prediction is only recorded.
             """
             nonlocal cov2, traj2
             cand = predicted(cov_now, total, extra)
             out_d[f"{part}predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
                                                              for c in (cov_now, cand)]
-            if share(cand) > share(cov_now):
+            if not judge or share(cand) > share(cov_now):
                 cov2, traj2 = cand, total
                 return True
             out_d[f"{part or 'patches_'}rejected"] = "predicted to make the lining less uniform"
@@ -271,7 +273,9 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
             seams, t3 = plan_seam_passes(areas, robot, params, done, keep_off_points=before_pts)
             out_d["seam_passes"] = [sp.as_dict() for sp in seams]
             if t3 is not None:
-                keep_if_better("seams_", cov2, t3 if traj2 is None else traj2.then(t3), t3)
+                # chosen on the model's prediction on the perceived bays alone: no look at the
+                # simulated rock decides them (the figures after them are what that rock gets)
+                keep_if_better("seams_", cov2, t3 if traj2 is None else traj2.then(t3), t3, judge=False)
         except SprayplanError as e:
             out_d["seam_error"] = str(e)
         if traj2 is None and ("patches_rejected" in out_d or "seams_rejected" in out_d):
