@@ -160,12 +160,12 @@ def seam_raster(seams: Sequence[SeamPass]):
 
 
 def plan_seam_passes(areas: Sequence[SprayArea], robot, params: SprayParams, trajs: Sequence,
-                     keep_off_points: np.ndarray | None = None):
+                     keep_off_points: np.ndarray | None = None, on_progress=None):
     """The seam passes the job ``trajs`` (its trajectories so far, in order) leaves to plan.
 
     Returns the passes and their trajectory, which starts at rest where the last of ``trajs``
     ends (None when no pass is needed). Touch-up parameters: no arch embedding, overrun, foot
-    or seam overlap, and no spray through a turn.
+    or seam overlap, and no spray through a turn. ``on_progress(done, total)``: as ``plan_areas``.
     """
     from planner.coverage import nozzle_poses
     from planner.plan import plan_areas
@@ -179,5 +179,5 @@ def plan_seam_passes(areas: Sequence[SprayArea], robot, params: SprayParams, tra
     p = params.replace(embed_arches=False, overrun=0.0, foot_overrun_factor=0.0, seam_overlap_factor=0.0,
                        spray_turnarounds=False)
     res = plan_areas([a for a in areas if a.id in used], robot, p, home=trajs[-1].positions[-1],
-                     keep_off_points=keep_off_points, raster=seam_raster(seams))
+                     keep_off_points=keep_off_points, raster=seam_raster(seams), on_progress=on_progress)
     return seams, res.trajectory

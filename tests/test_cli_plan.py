@@ -63,6 +63,26 @@ def test_plan_writes_the_seam_passes_to_run_after_the_job(tmp_path):
     assert r.returncode == 2 and "--seam-passes" in r.stderr
 
 
+def test_a_seam_plan_that_fails_keeps_the_jobs_plan(tmp_path, monkeypatch, capsys):
+    """The job's trajectory and report are written; the seam passes' failure is said, exit 1."""
+    import planner.seams
+    from kinematics import SprayplanError
+    from sprayplan.cli import main
+
+    def fail(*a, **k):
+        raise SprayplanError("no move to this pass keeps the boom off the surface")
+
+    monkeypatch.setattr(planner.seams, "plan_seam_passes", fail)
+    areas = tmp_path / "spray_areas.json"
+    areas.write_text(json.dumps(areas_to_json([synth_bay(11.075, 11.925)])))
+    out, seams = tmp_path / "t.json", tmp_path / "seams.json"
+    assert main(["plan", str(areas), "--out", str(out), "--seam-passes", str(seams)]) == 1
+    assert "seam passes: not planned: no move" in capsys.readouterr().out
+    assert out.is_file() and not seams.exists()
+    report = json.loads((tmp_path / "t_report.json").read_text())
+    assert report["verify"]["ok"] and "no move" in report["seam_passes"]["error"]
+
+
 def test_plan_bad_input(tmp_path):
     r = sprayplan("plan", tmp_path / "none.json", "--out", tmp_path / "t.json")
     assert r.returncode == 2 and "none.json" in r.stderr and len(r.stderr.strip().splitlines()) == 1

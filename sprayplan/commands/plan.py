@@ -168,11 +168,19 @@ def run(args: argparse.Namespace) -> int:
     rep = verify(result.trajectory, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
                  keep_off=params.keep_off, geometry_stride=2)
     views = _rescan_views(areas, robot, params)
-    seams, seam_traj, seam_rep = [], None, None
+    seams, seam_traj, seam_rep, seam_error = [], None, None, None
     if args.seam_passes is not None:
+        from kinematics.errors import SprayplanError
         from planner.seams import plan_seam_passes
 
-        seams, seam_traj = plan_seam_passes(areas, robot, params, [result.trajectory], keep_off_points=pts)
+        bar = ProgressBar("planning seam passes")
+        try:
+            seams, seam_traj = plan_seam_passes(areas, robot, params, [result.trajectory], keep_off_points=pts,
+                                                on_progress=bar.update)
+        except SprayplanError as e:  # the job's own plan is still written and good
+            seam_error = str(e)
+        finally:
+            bar.close()
         if seam_traj is not None:
             seam_rep = verify(seam_traj, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
                               keep_off=params.keep_off, geometry_stride=2)
@@ -185,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
               "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst},
               "spray": params.as_dict()}
     if args.seam_passes is not None:
-        report["seam_passes"] = {"passes": [sp.as_dict() for sp in seams],
+        report["seam_passes"] = {"passes": [sp.as_dict() for sp in seams], "error": seam_error,
                                  "file": str(args.seam_passes) if seam_traj is not None else None,
                                  "time_s": seam_traj.duration if seam_traj is not None else 0.0,
                                  "verify": None if seam_rep is None else
@@ -216,13 +224,15 @@ def run(args: argparse.Namespace) -> int:
             print(f"      seam pass along the arch at x {sp.arch_x:.2f} m (bay {sp.area_id}): {sp.lack_mm:.0f} mm "
                   f"short at its middle, a pass at x {sp.x:.2f} m at {sp.speed:.3f} m/s lifts its strip within "
                   f"+-10 % from {100 * sp.within_before:.0f} to {100 * sp.within_after:.0f} % (predicted)")
-        if seam_traj is None:
+        if seam_error is not None:
+            print(f"seam passes: not planned: {seam_error}")
+        elif seam_traj is None:
             print("      no seam pass needed: the arches that end the job are predicted even")
         else:
             print(f"seam passes: {seam_traj.duration:.1f} s, {seam_rep.summary().splitlines()[0]}")
             print(f"wrote {args.seam_passes}")
     print(f"wrote {args.out} and {report_path}")
-    ok = rep.ok and (seam_rep is None or seam_rep.ok)
+    ok = rep.ok and seam_error is None and (seam_rep is None or seam_rep.ok)
     return 0 if ok else 1
 
 
