@@ -234,22 +234,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         def share(c) -> float:
             return float(np.mean([b.within_10pct for b in c.bays]))
 
-        def keep_if_better(part: str, cov_now, total, extra, judge: bool = True) -> bool:
-            """Keep ``total`` (the touch-up so far) if ``extra`` on ``cov_now`` evens the lining.
-
-            The deposition model predicts the touch-up on the simulated rock before the boom
-            moves; with ``judge`` False the part is kept whatever that says (it was chosen on a
-            prediction of its own) and the prediction is only recorded.
-            """
-            nonlocal cov2, traj2
-            cand = predicted(cov_now, total, extra)
-            out_d[f"{part}predicted_within_10pct_per_bay"] = [[round(b.within_10pct, 4) for b in c.bays]
-                                                             for c in (cov_now, cand)]
-            if not judge or share(cand) > share(cov_now):
-                cov2, traj2 = cand, total
-                return True
-            out_d[f"{part or 'patches_'}rejected"] = "predicted to make the lining less uniform"
-            return False
+        def per_bay(*covs) -> list:
+            return [[round(b.within_10pct, 4) for b in c.bays] for c in covs]
 
         cov2 = cov
         traj2 = None
@@ -260,9 +246,15 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         if t_areas and deficit > 0.002:
             try:
                 t2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts).trajectory
-                keep_if_better("", cov, t2, t2)
-                out_d["predicted_within_10pct"] = [round(float(np.mean(b)), 4)
-                                                   for b in out_d["predicted_within_10pct_per_bay"]]
+                # The deposition model predicts the touch-up before the boom moves: keep it only
+                # if it makes the lining more uniform.
+                cand = predicted(cov, t2, t2)
+                out_d["predicted_within_10pct"] = [round(share(cov), 4), round(share(cand), 4)]
+                out_d["predicted_within_10pct_per_bay"] = per_bay(cov, cand)
+                if share(cand) > share(cov):
+                    cov2, traj2 = cand, t2
+                else:
+                    out_d["patches_rejected"] = "predicted to make the lining less uniform"
             except SprayplanError as e:
                 out_d["touch_up_error"] = str(e)
         # The strips along the job's end arches lie behind their flanges, where no scan
@@ -273,12 +265,15 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
             seams, t3 = plan_seam_passes(areas, robot, params, done, keep_off_points=before_pts)
             out_d["seam_passes"] = [sp.as_dict() for sp in seams]
             if t3 is not None:
-                # chosen on the model's prediction on the perceived bays alone: no look at the
-                # simulated rock decides them (the figures after them are what that rock gets)
-                keep_if_better("seams_", cov2, t3 if traj2 is None else traj2.then(t3), t3, judge=False)
+                # chosen and kept on the model's prediction on the perceived bays alone: no look
+                # at the simulated rock decides them (the figures after them are what it gets)
+                total = t3 if traj2 is None else traj2.then(t3)
+                cand = predicted(cov2, total, t3)
+                out_d["seams_predicted_within_10pct_per_bay"] = per_bay(cov2, cand)
+                cov2, traj2 = cand, total
         except SprayplanError as e:
             out_d["seam_error"] = str(e)
-        if traj2 is None and ("patches_rejected" in out_d or "seams_rejected" in out_d):
+        if traj2 is None and "patches_rejected" in out_d:
             out_d["touch_up_rejected"] = "predicted to make the lining less uniform"
         return measured, out_d, cov2, traj2
 

@@ -212,13 +212,13 @@ def build_report(run_dir: str | Path) -> str:
     loop = metrics.get("closed_loop", {})
     seams = loop.get("seam_passes", [])
     if seams:
-        kept = "seams_rejected" not in loop
+        kept = "seam_error" not in loop
         srows = [[s["area"], f"{s['arch_x']:.2f}", f"{s['pass_x']:.2f}", f"{s['speed_m_s']:.3f}", f"{s['lack_mm']:.0f}",
                   "{:.0%} -> {:.0%}".format(*s["predicted_within_10pct"])] for s in seams]
         parts.append("<h2>Seam passes along the arches that end the job</h2>"
                      "<p>The strip behind such an arch's flange belongs to the end bay; the bays' passes "
                      "leave it thin and no scan sees it, so the deposition model says what it lacks. "
-                     + ("Kept in the touch-up." if kept else "Not kept: predicted to make the lining less even.")
+                     + ("Kept in the touch-up." if kept else f"Not planned: {loop['seam_error']}")
                      + "</p>" + _table(srows, ["bay", "arch x m", "pass x m", "speed m/s", "short at the middle mm",
                                                "strip within 10 % (predicted)"]))
     parts.append("<h2>Closed loop (second scan, measured thickness, touch-up)</h2><pre>"
