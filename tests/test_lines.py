@@ -17,6 +17,7 @@ from perception.lines import (
     refine_box,
     to_lines,
 )
+from perception.lines.edges import veil
 
 
 def _band_image(lo, hi, horizontal: bool, size=(240, 320), seed=0, colour=False):
@@ -119,3 +120,40 @@ def test_box_fallbacks():
     r = refine_box(flat, [0, 20, 320, 60])
     assert not r.refined.any()
     assert np.allclose(r.bounds(np.array([100.0]))[0], 20)
+
+
+@pytest.mark.parametrize("gain, glare, noise", [(0.15, 120, 4), (0.2, 110, 6)])
+def test_edges_seen_through_dust_are_found_on_the_stretched_brightness(gain, glare, noise):
+    # Dust dims the wall (gain) and adds the headlight's veiling glare; the colour camera's
+    # per-channel noise stays and rules the near-grey rock's saturation (the dusty scene's
+    # images: LSD found none of 70 tiles' edges).
+    lo, hi = (lambda a: 100 + 0.1 * a), (lambda a: 130 + 0.1 * a)
+    clear = _band_image(lo, hi, True, colour=True).astype(float)
+    rng = np.random.default_rng(1)
+    img = np.clip(gain * clear + glare + rng.normal(0, noise, clear.shape), 0, 255).astype(np.uint8)
+    assert veil(img) >= LineConfig().stretch_veil > veil(clear.astype(np.uint8))
+    box = [0, 95, 320, 170]
+    plain = refine_box(img, box, config=LineConfig(stretch_retry=False))
+    e = refine_box(img, box)
+    assert not plain.refined.any()
+    assert e.refined.all()
+    a = np.arange(10, 310, 5.0)
+    got_lo, got_hi = e.bounds(a)
+    assert np.max(np.abs(got_lo - lo(a))) < 2.0
+    assert np.max(np.abs(got_hi - hi(a))) < 2.0
+
+
+def test_a_dim_image_without_a_veil_is_not_stretched():
+    # A dim, noisy image whose darkest pixels are dark (no glare: a dark heading, not dust) keeps
+    # the plain edges only: stretched, rock texture shows lines too (the inclined scene's dim
+    # views lost precision so). The same image would be refined with the veil test off.
+    lo, hi = (lambda a: 100 + 0.1 * a), (lambda a: 130 + 0.1 * a)
+    clear = _band_image(lo, hi, True, colour=True).astype(float)
+    rng = np.random.default_rng(1)
+    img = np.clip(0.15 * clear + 20 + rng.normal(0, 4, clear.shape), 0, 255).astype(np.uint8)
+    box = [0, 95, 320, 170]
+    assert veil(img) < LineConfig().stretch_veil
+    assert not refine_box(img, box).refined.any()
+    assert refine_box(img, box, config=LineConfig(stretch_veil=0.0)).refined.all()
+    e = edge_image(img[95:170], stretch=True)
+    assert e.shape == (75, 320) and e.dtype == np.uint8

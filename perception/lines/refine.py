@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.lines.edges import edge_image
+from perception.lines.edges import edge_image, veil
 from perception.lines.segments import Line, detect_segments, line_arrays, merge_arrays, nms_arrays, x_at_rows
 
 __all__ = ["ArchEdges", "LineConfig", "TileDebug", "box_edges", "refine_box"]
@@ -37,7 +37,11 @@ class LineConfig:
     keeps the two longest lines (the seed); ``"outer"`` (default) the outermost two of the
     lines at least ``outer_share`` as long as the longest: an I-section shows a third long
     line inside its band (inner flange against web and outer flange), which the two-longest
-    rule takes for an edge in about one tile in ten.
+    rule takes for an edge in about one tile in ten. stretch_retry: in an image veiled by dust
+    (``edges.veil`` at least ``stretch_veil``), a tile whose two edges are not found is tried
+    again on its brightness contrast-stretched (``edge_image``'s ``stretch``). Not in clear
+    images: there, stretched rock texture shows lines where no arch is (the inclined scene's
+    dim views and a false box on bare rock both lost precision).
     """
 
     tile_px: float = 160.0
@@ -50,6 +54,8 @@ class LineConfig:
     min_cover: float = 0.3
     pick: str = "outer"
     outer_share: float = 0.4
+    stretch_retry: bool = True
+    stretch_veil: float = 0.75
 
 
 @dataclass(frozen=True)
@@ -164,20 +170,32 @@ def refine_box(image: np.ndarray, box, horizontal: bool | None = None, score: fl
     lo: list[Line | None] = []
     hi: list[Line | None] = []
     debug = []
+    veiled = None  # whether dust veils the image: found when a tile first needs it
     for ta0, ta1 in tiles:
         ai0, ai1 = int(max(0, np.floor(ta0))), int(np.ceil(ta1))
         roi = image[ci0:ci1, ai0:ai1] if horizontal else image[ai0:ai1, ci0:ci1]
         if horizontal:  # to the seed's orientation: arch along the rows
             roi = np.swapaxes(roi, 0, 1)
-        seg = detect_segments(edge_image(np.ascontiguousarray(roi)))
-        merged = merge_arrays(line_arrays(seg, cfg.max_tilt, ci0, ai0), cfg.rho_tol, cfg.theta_tol)
+        roi = np.ascontiguousarray(roi)
         a_mid = 0.5 * (ta0 + ta1)
-        kept = _pick(nms_arrays(merged, cfg.nms_px, a_mid), a_mid, cfg)
-        ok = len(kept) == 2 and kept[0, 2] + kept[1, 2] >= cfg.min_cover * (ta1 - ta0)
-        if ok:
-            kept = kept[np.argsort(x_at_rows(kept, a_mid), kind="stable")]
-            x = x_at_rows(kept, a_mid)
-            ok = float(x[1] - x[0]) >= cfg.min_width_px
+        # a tile whose edges are not found is tried once more contrast-stretched where a veil of
+        # dust lies over the image (edges.py)
+        for stretch in (False, True) if cfg.stretch_retry else (False,):
+            if stretch:
+                if veiled is None:
+                    veiled = veil(image) >= cfg.stretch_veil
+                if not veiled:
+                    break
+            seg = detect_segments(edge_image(roi, stretch=stretch))
+            merged = merge_arrays(line_arrays(seg, cfg.max_tilt, ci0, ai0), cfg.rho_tol, cfg.theta_tol)
+            kept = _pick(nms_arrays(merged, cfg.nms_px, a_mid), a_mid, cfg)
+            ok = len(kept) == 2 and kept[0, 2] + kept[1, 2] >= cfg.min_cover * (ta1 - ta0)
+            if ok:
+                kept = kept[np.argsort(x_at_rows(kept, a_mid), kind="stable")]
+                x = x_at_rows(kept, a_mid)
+                ok = float(x[1] - x[0]) >= cfg.min_width_px
+            if ok:
+                break
         lo.append(_line(kept[0]) if ok else None)
         hi.append(_line(kept[1]) if ok else None)
         if keep_debug:
