@@ -740,9 +740,12 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 s_pass = surf.s_of_point[near]
                 key = (bool(np.median(s_pass) <= surf.s_apex),
                        int(np.median(sp.surface @ surf.axis) > 0.5 * (_ax[0] + _ax[1])))
-                if mask.mean() < 0.8:  # most of an embed pass is lost
+                if not mask.any():  # the whole embed pass is lost
                     failed_sides.add(key)
                 else:
+                    # the lines take over its strip only where it missed: where it sprayed, a
+                    # full-length line would lay the strip twice (dusty demo: an embed pass 40 %
+                    # cut by the duct, beside it 43 % of the wall over +10 %)
                     lost_s.setdefault(key, []).extend(s_pass[~mask].tolist())
             if not mask.all():
                 miss = ~mask

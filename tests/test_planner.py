@@ -518,3 +518,30 @@ def test_a_pass_is_cut_where_its_footprint_would_break_the_tolerances():
         assert len(Q) == b - a
     assert kept[np.abs(x - 0.5) < 0.3].sum() == 0  # over the ledge: 20 cm off the standoff
     assert kept[x < -0.15].all() and kept[x > 1.15].all()  # a footprint (30 cm) or more beside it
+
+
+def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_where_it_missed(boom, bay):
+    """A duct under the left crown (keep-off points, 0.55 m radius) cuts the embed passes on that
+    side above 5.8 m: a third of each is lost. The first layer's lines run on to the arches only
+    where the embed passes missed; below, where they sprayed, the lines keep leaving the strip to
+    them. (Before, an embed pass that lost over a fifth sent every line of its side full length:
+    the strip got both; the dusty demo's wall beside the duct read 43 % over +10 %.)"""
+    xs, ang = np.arange(9.0, 12.0, 0.03), np.arange(0.0, 2 * np.pi, 0.03 / 0.55)
+    X, A = np.meshgrid(xs, ang)
+    c = 4.5 - 0.4 - 0.55  # design-line radius less the gap and the duct's radius, 45 deg up on the left
+    duct = np.c_[X.ravel(), c * np.sqrt(0.5) + 0.55 * np.cos(A.ravel()), 3.5 + c * np.sqrt(0.5)
+                 + 0.55 * np.sin(A.ravel())]
+    plan = plan_areas([bay], boom, SprayParams(), keep_off_points=np.r_[bay.points, duct])
+
+    def aims(seg):
+        T = np.array([boom.T_base_frame(q) for q in seg.waypoints])
+        return T[:, :3, 3] + SprayParams().standoff * T[:, :3, 2]
+
+    span = bay.arch_x[1] - bay.arch_x[0]
+    first = [(s, aims(s)) for s in plan.segments if isinstance(s, PassSegment) and s.layer == 0]
+    left_embeds = [h for s, h in first if s.kind == "embed" and h[:, 1].mean() > 0 and h[:, 2].min() < 1.0]
+    assert len(left_embeds) == 2 and all(5.0 < h[:, 2].max() < 6.5 for h in left_embeds)  # cut at the duct
+    lost = [u for u in plan.bays[0].unreachable if u["kind"] == "embed" and u["z_range"][1] > 7.0]
+    assert lost and all(u["area_m2"] > 0.5 for u in lost)  # more than a fifth of each pass
+    wall = [h for s, h in first if s.kind == "line" and h[:, 1].mean() > 0 and 0.5 < h[:, 2].mean() < 5.0]
+    assert len(wall) >= 10 and all(np.ptp(h[:, 0]) < 0.8 * span for h in wall)
