@@ -18,7 +18,7 @@ from kinematics.errors import SprayplanError
 RESCAN_MATCH_M = 0.1  # a bay perceived again is the same bay when both arch planes lie this close
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
-__all__ = ["run_demo", "rock_surface", "touch_up_areas"]
+__all__ = ["bays_along_axis", "run_demo", "rock_surface", "touch_up_areas"]
 
 
 def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -30,6 +30,18 @@ def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarr
     A = (ds[:, None] * dx[None, :]).reshape(-1)
     R, t = T_base_world[:3, :3], T_base_world[:3, 3]
     return P @ R.T + t, N @ R.T, A
+
+
+def bays_along_axis(bays, T_base_world: np.ndarray) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """The tunnel axis in base_link, and the simulator's bays (world x ranges) as ranges along it.
+
+    A rig turned on its carrier (large_overbreak: 0.02 rad) sees each arch plane at a slant to
+    its own x: bays cut on base x took 9 cm of rock beyond the arch at one wall and left 9 cm of
+    the bay at the other. Along the axis, x_world = x0 is one value for every point of the plane.
+    """
+    axis = T_base_world[:3, :3] @ np.array([1.0, 0.0, 0.0])
+    return axis, [tuple(float(axis @ (T_base_world @ [x, 0.0, 0.0, 1.0])[:3]) for x in (x0, x1))
+                  for x0, x1 in bays]
 
 
 def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray, target: float,
@@ -181,14 +193,14 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     tunnel = world.tunnel
     P, N, A = rock_surface(tunnel, T_base_world)
     bays = [tuple(float(v) for v in b["x_range"]) for b in caps.truth["bays"]]
-    bays_base = [((T_base_world @ [x0, 0, 0, 1])[0], (T_base_world @ [x1, 0, 0, 1])[0]) for x0, x1 in bays]
+    axis_base, bays_base = bays_along_axis(bays, T_base_world)
     rep = st.run("verify", verify, traj, robot, P, N, params.standoff, max_angle_deg=params.max_angle_deg,
                  keep_off=params.keep_off, geometry_stride=10, clearance_every=0.2)
 
     bar = ProgressBar("coverage")
     try:
         cov = st.run("coverage", simulate_coverage, traj, robot, P, N, A, bays_base,
-                     params.target_thickness, on_progress=bar.update)
+                     params.target_thickness, axis=axis_base, on_progress=bar.update)
     finally:
         bar.close()
 
@@ -226,10 +238,11 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
 
         def predicted(cov_now, total, extra_traj):
             """The lining after ``extra_traj`` on top of ``cov_now`` (``total``: the whole touch-up)."""
-            extra = simulate_coverage(extra_traj, robot, P, N, A, bays_base, params.target_thickness)
+            extra = simulate_coverage(extra_traj, robot, P, N, A, bays_base, params.target_thickness,
+                                      axis=axis_base)
             thick = cov_now.thickness + extra.thickness
             return _restat(Coverage(thick, cov.bays, cov.target_thickness, traj.duration + total.duration),
-                           P, A, bays_base, params, traj, total)
+                           P, A, bays_base, params, traj, total, axis_base)
 
         def share(c) -> float:
             return float(np.mean([b.within_10pct for b in c.bays]))
@@ -308,7 +321,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         "spray": params.as_dict(),
         "thickness_grid": {"ns": int(tunnel.rock_shape[0]), "nx": int(tunnel.rock_shape[1]),
                            "s": np.round(tunnel.rock_s, 4).tolist(), "x": np.round(P.reshape(
-                               tunnel.rock_shape + (3,))[0, :, 0], 4).tolist()},
+                               tunnel.rock_shape + (3,))[0] @ axis_base, 4).tolist()},
     }
     if traj2 is not None:
         metrics["closed_loop"]["touch_up_time_s"] = traj2.duration
@@ -404,14 +417,15 @@ def _scans_in_base(robot, joints, scans) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _restat(cov, P, A, bays, params, traj, traj2):
-    """Per-bay statistics of a summed thickness field (spray times of both trajectories)."""
+def _restat(cov, P, A, bays, params, traj, traj2, axis):
+    """Per-bay statistics of a summed thickness field (spray times of both trajectories; bays along ``axis``)."""
     from planner.coverage import BayCoverage, Coverage, bay_share
 
     target = params.target_thickness
     out = []
+    x = P @ axis
     for b, (x0, x1) in zip(cov.bays, bays, strict=True):
-        share = bay_share(P[:, 0], x0, x1)
+        share = bay_share(x, x0, x1)
         m = share > 0
         w, tb = A[m] * share[m], cov.thickness[m]
         within = float(w[np.abs(tb - target) <= 0.1 * target].sum() / w.sum())

@@ -116,3 +116,23 @@ def test_efficiency_credits_a_bay_no_more_than_the_time_aimed_into_it():
     assert cov.efficiency == pytest.approx((440.8 + 849.5) / 1487.06) and cov.efficiency <= 1.0
     full = Coverage(np.zeros(3), (bay(0, 922.2), bay(1, 874.5)), 0.1, 1900.0)
     assert full.efficiency == pytest.approx(2 * 849.5 / 1900.0)  # sprayed bays: their whole bounds
+
+
+def test_bays_of_a_turned_rig_are_cut_along_the_tunnel_axis():
+    # large_overbreak's carrier is turned 0.02 rad: an arch plane x_world = 9 crosses base x
+    # 9 cm apart at the two walls; along the axis every point of it reads the bay's edge
+    from planner.coverage import bay_share
+    from sprayplan.pipeline import bays_along_axis
+
+    yaw, t = 0.02, np.array([0.5, 0.15, 0.0])
+    T_wb = np.eye(4)
+    T_wb[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+    T_wb[:3, 3] = t
+    T_bw = np.linalg.inv(T_wb)
+    axis, bays = bays_along_axis([(9.0, 9.8), (9.8, 10.6)], T_bw)
+    wall = np.array([[9.0, 4.5, 1.0, 1.0], [9.0, -4.5, 1.0, 1.0], [9.0, 0.0, 7.0, 1.0]]) @ T_bw.T
+    assert np.ptp(wall[:, 0]) > 0.15  # base x: 18 cm between the walls
+    assert np.allclose(wall[:, :3] @ axis, bays[0][0], atol=1e-9)
+    inside = np.array([[9.05, 4.5, 1.0, 1.0], [9.75, -4.5, 1.0, 1.0]]) @ T_bw.T
+    assert (bay_share(inside[:, :3] @ axis, *bays[0]) == 1.0).all()
+    assert (bay_share(inside[:, :3] @ axis, *bays[1]) == 0.0).all()
