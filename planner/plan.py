@@ -62,6 +62,7 @@ class BayReport:
         slowed: passes slowed below their speed by joint limits: {"requested", "speed", "kind"}.
         skipped: why reachable runs were skipped (a move across a joint limit or the surface).
         suggestion: where the rig could stand to reach the skipped parts, or "".
+        rig_shift_m: that move along the rig's x axis [m] (None: no suggestion, or none within 4 m).
         unobserved_m2: the part of the bay planned on no data: where a footprint (2 sigma_ref
             around the surface) holds fewer than 3 of the area's points, the surface there is
             bridged along the profile, not measured (on the demo, the far bay's crown, which no
@@ -86,6 +87,7 @@ class BayReport:
     leaned: tuple = ()
     unobserved_m2: float = 0.0
     unobserved_z: tuple = ()
+    rig_shift_m: float | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -358,6 +360,32 @@ def _tolerance_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, ti
     return [(s0 + a, s0 + b, Q[a:b]) for s0, s1, Q in runs for a, b in _spans(~bad[s0:s1]) if b - a >= 5]
 
 
+def _embed_side(sp, surf, ax: tuple[float, float]) -> tuple[bool, int]:
+    """(side of the apex: s <= apex, arch end: 0 at the low x, 1 at the high) of an embed pass."""
+    _, near = cKDTree(surf.points).query(sp.surface)
+    return (bool(np.median(surf.s_of_point[near]) <= surf.s_apex),
+            int(np.median(sp.surface @ surf.axis) > 0.5 * (ax[0] + ax[1])))
+
+
+def _widen_strips(sp: SprayPass, axis: np.ndarray, extra: list[float]) -> SprayPass:
+    """A first-layer line shortened at its low-x / high-x end by ``extra`` [m] each (at most a third of it).
+
+    An embed pass that the joint limits slow lays more per metre of arch than the strip the
+    lines leave it (large_overbreak: embed passes at 0.21-0.26 m/s of 0.3, the strip beside
+    them 110-116 mm): the lines leave that much more.
+    """
+    if not any(e > 0 for e in extra):
+        return sp
+    x = sp.surface @ axis
+    lo, hi = float(x.min()), float(x.max())
+    cap = (hi - lo) / 3
+    keep = (x >= lo + min(extra[0], cap) - 1e-9) & (x <= hi - min(extra[1], cap) + 1e-9)
+    if keep.sum() < 2:
+        return sp
+    return SprayPass(sp.area_id, sp.kind, sp.layer, sp.surface[keep], sp.normals[keep], sp.speed, sp.s,
+                     sp.tilt_dir)
+
+
 def _embed_missed(s: float, missed: list[float] | None, spacing: float, s_range: tuple[float, float],
                   step: float) -> bool:
     """Whether most of a first-layer line's band lies where an embed pass missed.
@@ -460,8 +488,8 @@ def _safe_pose(ik: NozzleIK, surf: ProfileSurface, ax: tuple[float, float]) -> n
 
 
 def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, axis: np.ndarray,
-                       params: SprayParams) -> str:
-    """The smallest rig move along ``axis`` from which sample points of a skipped part reach."""
+                       params: SprayParams) -> tuple[str, float | None]:
+    """The smallest rig move along ``axis`` from which sample points of a skipped part reach, in words and [m]."""
     from kinematics.reachability import reachability
 
     idx = np.linspace(0, len(points) - 1, min(12, len(points))).astype(int)
@@ -472,8 +500,8 @@ def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, ax
         res = reachability(ik, P - shift * axis, N, params.standoff,
                            math.radians(params.max_angle_deg), restarts=2)
         if res.reachable.all():
-            return f"move the rig {shift:+.1f} m along its x axis to reach the skipped parts"
-    return "no rig position within 4 m along the tunnel reaches the skipped parts"
+            return f"move the rig {shift:+.1f} m along its x axis to reach the skipped parts", float(shift)
+    return "no rig position within 4 m along the tunnel reaches the skipped parts", None
 
 
 def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | None = None,
@@ -589,6 +617,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         # passes that failed, and the profile positions the others missed
         failed_sides: set[tuple[bool, int]] = set()
         lost_s: dict[tuple[bool, int], list[float]] = {}
+        # per such side and end, how much wider [m] the strip an embed pass slowed by the joint
+        # limits lays (it runs slower, so it lays more per metre of arch than the lines leave it)
+        slowed_extra: dict[tuple[bool, int], float] = {}
         use = [p for p in passes if p.kind != "fallback"]
         fallback: dict | None = None  # full-length first-layer lines, made when an embed pass fails
         queue = list(use)
@@ -618,6 +649,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 forward = np.dot(sp.surface[-1] - sp.surface[0], P_f[-1] - P_f[0]) > 0
                 sp = SprayPass(f.area_id, "line", 0, P_f if forward else P_f[::-1].copy(),
                                N_f if forward else N_f[::-1].copy(), f.speed, f.s)
+            if sp.kind == "line" and sp.layer == 0:
+                sp = _widen_strips(sp, surf.axis, [slowed_extra.get((sp.s <= surf.s_apex, e), 0.0)
+                                                   if e not in ends else 0.0 for e in (0, 1)])
             best = None
             base_tilts = [_EMBED_LEAN * m_a] if sp.kind == "embed" else tilts + leans
             for tilt in base_tilts:
@@ -670,6 +704,11 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     continue
                 if seg.speed < speed - 1e-9:
                     slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
+                    if sp.kind == "embed":
+                        key = _embed_side(sp, surf, _ax)
+                        extra = (1 - params.rebound) * params.flow_rate_m3_s * (1 / seg.speed - 1 / speed) \
+                            / params.layer_thickness
+                        slowed_extra[key] = max(slowed_extra.get(key, 0.0), extra)
                 first_move = not segments
                 if state is None:  # start at rest at the first spray sample
                     home = seg.start_state()[0]
@@ -738,8 +777,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             if sp.kind == "embed" and not mask.all():
                 _, near = cKDTree(surf.points).query(sp.surface)
                 s_pass = surf.s_of_point[near]
-                key = (bool(np.median(s_pass) <= surf.s_apex),
-                       int(np.median(sp.surface @ surf.axis) > 0.5 * (_ax[0] + _ax[1])))
+                key = _embed_side(sp, surf, _ax)
                 if not mask.any():  # the whole embed pass is lost
                     failed_sides.add(key)
                 else:
@@ -784,16 +822,16 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         # embed passes are extra and lose no area.
         lost = min(sum(u["area_m2"] for u in unreachable if u["kind"] == "line") / params.layers, area_m2)
         lb = params.lower_bound_s(area_m2 - lost)
-        suggestion = ""
+        suggestion, shift = "", None
         if skipped_pts and lost > 0.005:  # (an embed pass's miss that lines spray instead loses nothing)
-            suggestion = _suggest_rig_shift(ik, np.concatenate(skipped_pts), np.concatenate(skipped_nrm),
-                                            surf.axis, params)
+            suggestion, shift = _suggest_rig_shift(ik, np.concatenate(skipped_pts),
+                                                   np.concatenate(skipped_nrm), surf.axis, params)
         unseen_m2, unseen_z = _unobserved(area, surf, _ax, params, area_m2)
         reports.append(BayReport(area.id, round(area_m2, 4), round(lb, 3), round(t_bay, 3),
                                  round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,
                                  n_pass, tuple(unreachable), round(lost, 4), round(math.degrees(max_tilt), 2),
                                  tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion, tuple(leaned),
-                                 unseen_m2, unseen_z))
+                                 unseen_m2, unseen_z, shift))
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))

@@ -164,7 +164,27 @@ def test_unreachable_bay_is_reported_with_a_suggestion(boom):
     assert b.unreachable and b.unreachable_m2 > 1.0
     assert all(u["z_range"][0] <= u["z_range"][1] for u in b.unreachable)
     assert "move the rig -" in b.suggestion  # the bay is too near: back off
+    assert b.rig_shift_m < 0 and f"{b.rig_shift_m:+.1f} m" in b.suggestion
+    assert b.as_dict()["rig_shift_m"] == b.rig_shift_m
     assert verify(res.trajectory, boom, near.points, near.normals, geometry_stride=5).ok
+
+
+def test_from_where_the_plan_suggests_the_skipped_parts_are_reached(boom):
+    # the demo moves the rig by the bay report's rig_shift_m and plans again (large_overbreak:
+    # 1.53 of its bays' m^2 unreachable -> 0.04); the areas go along by the move
+    from sprayplan.pipeline import shifted_areas
+
+    near = synth_bay(8.5, 9.35)
+    here = plan_areas([near], boom, SprayParams()).bays[0]
+    assert here.unreachable_m2 > 0.3 and here.rig_shift_m is not None and here.rig_shift_m < 0
+    moved = shifted_areas([near], here.rig_shift_m)[0]
+    assert np.allclose(moved.points, near.points - [here.rig_shift_m, 0, 0])
+    on = np.array([[near.arch_x[0], 2.0, 5.0], [near.arch_x[1], -4.0, 1.0]])  # on the arch planes: stay on them
+    d = np.array([here.rig_shift_m, 0.0, 0.0])
+    assert np.allclose(np.einsum("ij,ij->i", on - d, moved.arch_planes[:, :3]) + moved.arch_planes[:, 3], 0.0)
+    there = plan_areas([moved], boom, SprayParams()).bays[0]
+    assert there.unreachable_m2 < 0.1 * here.unreachable_m2
+    assert there.area_m2 == pytest.approx(here.area_m2, rel=1e-6)
 
 
 def test_nothing_reachable_raises(boom):
@@ -545,3 +565,37 @@ def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_whe
     assert lost and all(u["area_m2"] > 0.5 for u in lost)  # more than a fifth of each pass
     wall = [h for s, h in first if s.kind == "line" and h[:, 1].mean() > 0 and 0.5 < h[:, 2].mean() < 5.0]
     assert len(wall) >= 10 and all(np.ptp(h[:, 0]) < 0.8 * span for h in wall)
+
+
+def test_the_strip_beside_an_embed_pass_that_the_limits_slow_is_left_wider(boom, bay, planned, monkeypatch):
+    """An embed pass slowed by the joint limits lays more per metre of arch than the strip the
+    first layer's lines leave it: they leave that much more, (1 - rebound) Q (1/v - 1/v0) / layer
+    wider (large_overbreak's embed passes ran at 0.21-0.26 m/s of 0.3; the strips beside them
+    read 110-116 mm). Here every embed pass is made to run at 70 % of its speed."""
+    import planner.plan as plan_mod
+
+    def slowed(surface, Q, speed, lim, area_id, kind, layer):
+        return pass_segment(surface, Q, 0.7 * speed if kind == "embed" else speed, lim, area_id, kind, layer)
+
+    monkeypatch.setattr(plan_mod, "pass_segment", slowed)
+    slow = plan_areas([bay], boom, SprayParams())
+    p = SprayParams()
+    assert any(s["kind"] == "embed" for s in slow.bays[0].slowed)
+
+    def wall_lines(plan, layer):
+        out = []
+        for s in plan.segments:
+            if isinstance(s, PassSegment) and s.kind == "line" and s.layer == layer:
+                T = np.array([boom.T_base_frame(q) for q in s.waypoints])
+                h = T[:, :3, 3] + p.standoff * T[:, :3, 2]
+                if 1.0 < h[:, 2].mean() < 5.0:
+                    out.append(np.ptp(h[:, 0]))
+        return np.array(out)
+
+    v0 = p.embed_speed / (1 + p.seam_embed_factor)  # both arches end this job
+    extra = (1 - p.rebound) * p.flow_rate_m3_s * (1 / (0.7 * v0) - 1 / v0) / p.layer_thickness
+    before, after = wall_lines(planned, 0), wall_lines(slow, 0)
+    assert len(before) == len(after) > 10
+    cap = before / 3  # at most a third of a line at each end
+    assert np.allclose(before - after, 2 * np.minimum(extra, cap), atol=2 * p.sample_step)
+    assert np.allclose(wall_lines(planned, 1), wall_lines(slow, 1))  # the second layer runs arch to arch
