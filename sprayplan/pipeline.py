@@ -16,6 +16,8 @@ import numpy as np
 from kinematics.errors import SprayplanError
 
 RESCAN_MATCH_M = 0.1  # a bay perceived again is the same bay when both arch planes lie this close
+RIG_MOVE_MIN_M2 = 0.5  # [m^2] of the bays left unreachable before the rig moves to where the plan says they reach
+RIG_MOVE_GAIN = 0.5  # the move is made only if it leaves at most this share of that unreachable
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
 __all__ = ["bays_along_axis", "run_demo", "rock_surface", "touch_up_areas"]
@@ -95,6 +97,20 @@ def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray
             deficits.append(target - measured[idx[comp[gx, gs] & under[idx]]])
     deficit = float(np.median(np.concatenate(deficits))) if deficits else 0.0
     return areas, deficit
+
+
+def shifted_areas(areas, shift: float) -> list:
+    """``areas`` as a rig moved ``shift`` [m] along its own x sees them (points move by -shift)."""
+    from perception.area import SprayArea
+
+    d = np.array([shift, 0.0, 0.0])
+    out = []
+    for a in areas:
+        planes = np.array(a.arch_planes, dtype=float)
+        planes[:, 3] += planes[:, :3] @ d  # n . (p' + d) + c = 0
+        out.append(SprayArea(a.id, a.points - d, a.normals, (a.arch_x[0] - shift, a.arch_x[1] - shift), planes,
+                             a.score, a.frame))
+    return out
 
 
 class _Stages:
@@ -187,6 +203,43 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                       keep_off_points=before_pts)
     finally:
         bar.close()
+    # Where the plan from here leaves the bays partly unreachable and says from where they reach
+    # (large_overbreak: its first bay stands too near for the boom's shortest reach), the rig
+    # moves there before spraying, as its operator would, and the job is planned again from
+    # there; the perceived areas and the scans go along by the known move (the carrier's
+    # odometry). Kept only if the plan from there leaves at most RIG_MOVE_GAIN of it unreachable.
+    rig_move = None
+    lost = sum(b.unreachable_m2 for b in plan.bays)
+    shifts = [b.rig_shift_m for b in sorted(plan.bays, key=lambda b: -b.unreachable_m2) if b.rig_shift_m is not None]
+    if lost >= RIG_MOVE_MIN_M2 and shifts:
+        shift = float(shifts[0])
+        d = np.array([shift, 0.0, 0.0])
+        x, y, z, yaw = (float(v) for v in scene.rig.base_pose)
+        pose = [x + shift * math.cos(yaw), y + shift * math.sin(yaw), z, yaw]
+        rig_move = {"shift_m": shift, "base_pose": [round(v, 4) for v in pose], "moved": False,
+                    "unreachable_m2": [round(lost, 4)]}
+        bar = ProgressBar(f"planning from {shift:+.1f} m")
+        try:
+            plan2 = st.run("plan from the moved rig", plan_areas, shifted_areas(areas, shift), robot, params,
+                           on_progress=bar.update, keep_off_points=before_pts - d)
+            lost2 = sum(b.unreachable_m2 for b in plan2.bays)
+            rig_move["unreachable_m2"].append(round(lost2, 4))
+            if lost2 <= RIG_MOVE_GAIN * lost:
+                scene = scene.replace(**{"rig.base_pose": pose})
+                world = sim.SimWorld(scene, robot=robot)
+                T_world_base = world.T_world_base
+                T_base_world = np.linalg.inv(T_world_base)
+                areas = shifted_areas(areas, shift)
+                before_pts = before_pts - d
+                plan = plan2
+                rig_move["moved"] = True
+                write_json_atomic(out / "spray_areas.json", areas_to_json(areas))
+            else:
+                rig_move["why_not"] = "the plan from there leaves too much unreachable as well"
+        except SprayplanError as e:
+            rig_move["why_not"] = str(e)
+        finally:
+            bar.close()
     traj = plan.trajectory
     write_json_atomic(out / "trajectory.json", traj.to_json(), compact=True)
 
@@ -305,6 +358,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     metrics = {
         "scene": str(scene_path) if scene_path else "default",
         "stages_s": st.times,
+        "rig_move": rig_move,
         "perception": perception_stats,
         "plan": {"total_time_s": plan.total_time_s, "efficiency": round(plan.efficiency, 4),
                  "bays": [b.as_dict() for b in plan.bays]},

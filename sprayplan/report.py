@@ -80,6 +80,20 @@ def _svg_series(t: np.ndarray, y: np.ndarray, lo: float, hi: float, title: str, 
             f'<polyline fill="none" stroke="#246" stroke-width="1" points="{pts}"/></svg>')
 
 
+def _rig_move_line(move: dict | None) -> str:
+    """One paragraph on the rig move the plan asked for (metrics.json ``rig_move``), or nothing."""
+    if not move:
+        return ""
+    lost = move.get("unreachable_m2", [])
+    if move.get("moved"):
+        return (f"<p>The plan from where the rig stood left {lost[0]:.2f} m2 unreachable; the rig moved "
+                f"{move['shift_m']:+.1f} m along its x axis before spraying (base pose "
+                f"{', '.join(f'{v:.2f}' for v in move['base_pose'])}), from where {lost[-1]:.2f} m2 is. "
+                "Everything below is planned from there.</p>")
+    return (f"<p>A rig move of {move['shift_m']:+.1f} m was tried and not made: "
+            f"{html.escape(str(move.get('why_not', '')))} ({', '.join(f'{v:.2f}' for v in lost)} m2 unreachable).</p>")
+
+
 def _table(rows: list[list], head: list[str]) -> str:
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
     b = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
@@ -192,9 +206,9 @@ def build_report(run_dir: str | Path) -> str:
                       f"{b.get('unobserved_m2', 0):.2f}"
                       + (f" (z {unseen[0]:.1f}-{unseen[1]:.1f} m)" if unseen else ""),
                       b.get("suggestion", "") or "-"])
-    parts.append("<h2>Reachability</h2>" + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
-                                                       "leaned beyond the angle limit",
-                                                       "planned on no scan data m2", "suggestion"]))
+    parts.append("<h2>Reachability</h2>" + _rig_move_line(metrics.get("rig_move"))
+                 + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
+                                  "leaned beyond the angle limit", "planned on no scan data m2", "suggestion"]))
     rescan = metrics.get("perception", {}).get("rescan")
     if rescan:
         srows = [[v["area_id"], f"{v['area_m2']:.2f}", ", ".join(f"{c:.2f}" for c in v["centre"]),

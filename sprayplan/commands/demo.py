@@ -45,6 +45,11 @@ def run(args: argparse.Namespace) -> int:
           f"against the true rock {geo['standoff']:.1%} of spray samples off the standoff band, "
           f"{geo['angle']:.1%} over the angle limit; {v.get('leaned_share', 0):.1%} more in planned leans "
           "where the boom cannot be perpendicular (judged against their lean)")
+    move = m.get("rig_move")
+    if move and move.get("moved"):
+        lost = move["unreachable_m2"]
+        print(f"rig moved {move['shift_m']:+.1f} m along its x axis before spraying: unreachable "
+              f"{lost[0]:.2f} -> {lost[-1]:.2f} m2")
     print(f"stage times [s]: {m['stages_s']}")
     print(f"report: {Path(args.out) / 'report.html'}")
     return 0 if v["limits_ok"] else 1
