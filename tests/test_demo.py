@@ -83,10 +83,10 @@ def test_demo_writes_every_file(run_dir):
     assert "Seam passes along the arches that end the job" in html and "Kept in the touch-up." in html
 
 
-def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so):
+def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so, reach=1):
     """The reference model by brute force over every spray sample of ``traj`` (a trajectory.json
-    dict) at rock grid points ``pick``, the rock normal from the grid neighbours, facing the
-    tunnel centre."""
+    dict) at rock grid points ``pick``, the rock normal from the grid neighbours ``reach`` cells
+    away, facing the tunnel centre."""
     ns, nx = G.shape[:2]
     P = G.reshape(-1, 3)
     noz = [_dh_nozzle(p["positions"]) for p in traj["points"] if p["spray_on"]]
@@ -95,8 +95,8 @@ def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so):
     out = np.zeros(len(pick))
     for i, k in enumerate(pick):
         r_, c_ = divmod(int(k), nx)
-        t1 = G[min(r_ + 1, ns - 1), c_] - G[max(r_ - 1, 0), c_]
-        t2 = G[r_, min(c_ + 1, nx - 1)] - G[r_, max(c_ - 1, 0)]
+        t1 = G[min(r_ + reach, ns - 1), c_] - G[max(r_ - reach, 0), c_]
+        t2 = G[r_, min(c_ + reach, nx - 1)] - G[r_, max(c_ - reach, 0)]
         n = np.cross(t1, t2)
         n /= np.linalg.norm(n)
         if n @ (np.array([P[k, 0], 0.0, 3.5]) - P[k]) < 0:
@@ -228,3 +228,52 @@ def test_inclined_demo_looks_again_and_finds_every_bay(tmp_path):
     within = [b["within_10pct"] for b in m["coverage"]["bays"]]
     assert len(within) == 3 and min(within) >= 0.90, within
     assert m["plan"]["efficiency"] >= 0.90
+
+
+@pytest.mark.slow
+def test_large_overbreak_demo_moves_the_rig_where_the_first_bay_is_reached(tmp_path):
+    """The plan from where large_overbreak's rig stands leaves its first bay's lower walls out of
+    the boom's reach (measured 1.53 m^2) and says they reach from 1.0 m back: the demo moves the
+    rig there before spraying (0.04 m^2 left) and plans and sprays everything from there. Its
+    files are then in the moved base_link: the thickness recomputed from trajectory.json (and
+    the touch-up) alone agrees with thickness.ply, on the first bay, which the move serves
+    (measured before / after the touch-up 80.5 / 89.4 % within +-10 %; 62.6 / 66.3 % unmoved)."""
+    from perception.io import read_ply
+
+    out = _demo_of("large_overbreak", tmp_path / "lo")
+    assert (out / "report.html").is_file()
+    m = json.loads((out / "metrics.json").read_text())
+    move = m["rig_move"]
+    assert move["moved"] and move["shift_m"] < 0
+    before, after = move["unreachable_m2"]
+    assert before > 1.0 and after <= 0.5 * before
+    assert sum(b["unreachable_m2"] for b in m["plan"]["bays"]) == pytest.approx(after, abs=1e-3)
+    # the perceived first arch where the moved rig sees it: the true one at world x 9.0
+    x, y, _, yaw = move["base_pose"]
+    areas = json.loads((out / "spray_areas.json").read_text())["areas"]
+    first = min(areas, key=lambda a: a["arch_x"][0])
+    assert abs(first["arch_x"][0] - ((9.0 - x) * math.cos(yaw) + (0.0 - y) * math.sin(yaw))) < 0.05
+    cov = json.loads((out / "coverage.json").read_text())
+    assert cov["bays"][0]["within_10pct"] >= 0.75 and cov["after_touch_up"]["bays"][0]["within_10pct"] >= 0.85
+    traj = json.loads((out / "trajectory.json").read_text())
+    sp = traj["spray"]
+    ply = read_ply(out / "thickness.ply")
+    P, thick = ply.points, np.asarray(ply.fields["thickness"], float)
+    grid = m["thickness_grid"]
+    G = P.reshape(grid["ns"], grid["nx"], 3)
+    b0 = cov["bays"][0]
+    ax = np.array([math.cos(yaw), -math.sin(yaw), 0.0])  # the tunnel axis in the moved base_link
+    s = P @ ax
+    pick = np.random.default_rng(3).choice(np.flatnonzero((s > b0["x_range"][0] + 0.15) & (s < b0["x_range"][1] - 0.15)
+                                                          & (P[:, 2] > 0.5)), 40, replace=False)
+    # the rock is rough here (5 cm): normals from neighbours 3 cells away stand nearer the
+    # smooth ones the shipped model uses (measured: median 0.9 %, at most 8 % off; 1 cell: 4.0 /
+    # 27 %; with the grid where the rig stood before the move: 1800 %)
+    args = (sp["flow_rate_m3_s"], sp["rebound"], sp["sigma_ref"], sp["standoff"], 3)
+    final = _independent_thickness(G, pick, traj, *args)
+    touch = out / "trajectory_touch_up.json"
+    if touch.is_file():
+        final = final + _independent_thickness(G, pick, json.loads(touch.read_text()), *args)
+    rel = np.abs(thick[pick] - final) / np.maximum(final, 5e-3)
+    assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
+    assert "the rig moved -1.0 m" in (out / "report.html").read_text()

@@ -586,3 +586,24 @@ def test_hits_of_an_arch_off_the_other_captures_do_not_tilt_the_merged_normal():
     (three,), _ = merge_captures(res[:3])  # without the capture that took bumps for the arch
     assert np.degrees(np.arccos(min(1.0, area.arch_planes[1][:3] @ three.arch_planes[1][:3]))) < 0.02
     assert np.allclose(area.arch_planes[:, 3], three.arch_planes[:, 3], atol=0.002)
+
+
+@pytest.mark.parametrize("seed", [3, 5])
+def test_the_dusty_scene_is_perceived_through_its_veil(boom, seed):
+    """Dust's glare veils every image and the colour camera's noise rules the grey rock's
+    saturation: LSD found no arch edge in the dusty scene's 70 tiles, each capture's planes
+    tilted 4-6 deg on the boxes' sides, and the merge found 1 bay of 3 (seed 3; 56.5 cm off).
+    The contrast-stretched retry in veiled images finds every bay (measured here, largest /
+    median distance over the whole arch: seed 3, the example scene's, 1.5 / 0.4 cm; seed 5 5.3 /
+    1.9 cm)."""
+    import sim
+    from perception.lines.edges import veil
+
+    scene = sim.load_scene("sim/scenes/dusty.yaml").replace(seed=seed)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, world=world)
+    assert min(veil(i.image) for i in cs.images) >= 0.75  # every image veiled
+    areas, _, areas2 = _second_pass(cs, _with_shipped_detector(cs, boom), boom)
+    assert len(areas2) == len(cs.truth["bays"]) == 3
+    err = _arch_errors(world, cs, areas2)
+    assert err.max() <= 0.08 and np.median(err) <= 0.03, (err.max(), np.median(err))
