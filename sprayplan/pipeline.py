@@ -20,7 +20,7 @@ RIG_MOVE_MIN_M2 = 0.5  # [m^2] of the bays left unreachable before the rig moves
 RIG_MOVE_GAIN = 0.5  # the move is made only if it leaves at most this share of that unreachable
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
-__all__ = ["bays_along_axis", "run_demo", "rock_surface", "touch_up_areas"]
+__all__ = ["bays_along_axis", "run_demo", "rock_surface", "shifted_areas", "touch_up_areas"]
 
 
 def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
