@@ -71,10 +71,16 @@ class Clearance:
         Ts = self.robot.T_base_frames(q, self.frames)
         return np.concatenate([lp @ T[:3, :3].T + T[:3, 3] for lp, T in zip(self.local, Ts, strict=True)])
 
-    def of(self, Q: np.ndarray) -> tuple[np.ndarray, list[str]]:
-        """Least clearance per configuration, shape (K,), and the link that sets it."""
+    def of(self, Q: np.ndarray, offset: np.ndarray | None = None) -> tuple[np.ndarray, list[str]]:
+        """Least clearance per configuration, shape (K,), and the link that sets it.
+
+        offset: where the robot's base stands in the surface's frame [m] (a rig moved along the
+        tunnel; default: at its origin).
+        """
         Q = np.atleast_2d(Q)
         W = np.concatenate([self.points(q) for q in Q])
+        if offset is not None:
+            W = W + np.asarray(offset, float)
         dist, _ = self.tree.query(W, distance_upper_bound=self.cap)
         clear = (np.minimum(dist, self.cap) - np.tile(self.radius, len(Q))).reshape(len(Q), -1)
         j = np.argmin(clear, axis=1)

@@ -487,9 +487,20 @@ def _safe_pose(ik: NozzleIK, surf: ProfileSurface, ax: tuple[float, float]) -> n
     return None
 
 
+_SUGGEST_CLEAR_SHARE = 0.75
+
+
 def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, axis: np.ndarray,
-                       params: SprayParams) -> tuple[str, float | None]:
-    """The smallest rig move along ``axis`` from which sample points of a skipped part reach, in words and [m]."""
+                       params: SprayParams, clearance: Clearance | None = None) -> tuple[str, float | None]:
+    """The smallest rig move along ``axis`` from which sample points of a skipped part reach, in words and [m].
+
+    Reached means a pose within the allowed angle for every sample point, whose nozzle and boom
+    keep ``params.keep_off`` from the surface cloud of ``clearance`` (when given, as the moved
+    rig stands) for at least ``_SUGGEST_CLEAR_SHARE`` of them: the first pose found is not
+    chosen for clearance, and the plan leans at a foot where it is not (large_overbreak's first
+    bay from 1.0 m back: 11 of 12 clear, the foot beside the floor 0.15 m). Behind the dusty
+    scene's ventilation duct 2-3 of 12 are, from any move: reached from nowhere, reported so.
+    """
     from kinematics.reachability import reachability
 
     idx = np.linspace(0, len(points) - 1, min(12, len(points))).astype(int)
@@ -499,7 +510,8 @@ def _suggest_rig_shift(ik: NozzleIK, points: np.ndarray, normals: np.ndarray, ax
             continue
         res = reachability(ik, P - shift * axis, N, params.standoff,
                            math.radians(params.max_angle_deg), restarts=2)
-        if res.reachable.all():
+        if res.reachable.all() and (clearance is None or np.mean(
+                clearance.of(res.q, offset=shift * axis)[0] >= params.keep_off) >= _SUGGEST_CLEAR_SHARE):
             return f"move the rig {shift:+.1f} m along its x axis to reach the skipped parts", float(shift)
     return "no rig position within 4 m along the tunnel reaches the skipped parts", None
 
@@ -825,7 +837,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         suggestion, shift = "", None
         if skipped_pts and lost > 0.005:  # (an embed pass's miss that lines spray instead loses nothing)
             suggestion, shift = _suggest_rig_shift(ik, np.concatenate(skipped_pts),
-                                                   np.concatenate(skipped_nrm), surf.axis, params)
+                                                   np.concatenate(skipped_nrm), surf.axis, params, clearance)
         unseen_m2, unseen_z = _unobserved(area, surf, _ax, params, area_m2)
         reports.append(BayReport(area.id, round(area_m2, 4), round(lb, 3), round(t_bay, 3),
                                  round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,

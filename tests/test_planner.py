@@ -565,6 +565,10 @@ def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_whe
     assert lost and all(u["area_m2"] > 0.5 for u in lost)  # more than a fifth of each pass
     wall = [h for s, h in first if s.kind == "line" and h[:, 1].mean() > 0 and 0.5 < h[:, 2].mean() < 5.0]
     assert len(wall) >= 10 and all(np.ptp(h[:, 0]) < 0.8 * span for h in wall)
+    # what lies behind the duct no rig move reaches: the nozzle or boom would be in the duct
+    # (the suggestion's reach test keeps off the cloud too; it had said "move the rig")
+    b = plan.bays[0]
+    assert b.unreachable_m2 > 0.5 and b.rig_shift_m is None and b.suggestion.startswith("no rig position")
 
 
 def test_the_strip_beside_an_embed_pass_that_the_limits_slow_is_left_wider(boom, bay, planned, monkeypatch):
