@@ -18,6 +18,7 @@ from kinematics.errors import SprayplanError
 RESCAN_MATCH_M = 0.1  # a bay perceived again is the same bay when both arch planes lie this close
 RIG_MOVE_MIN_M2 = 0.5  # [m^2] of the bays left unreachable before the rig moves to where the plan says they reach
 RIG_MOVE_GAIN = 0.5  # the move is made only if it leaves at most this share of that unreachable
+PATCH_MIN_GAIN = 0.02  # a touch-up of measured thin patches is kept when it lifts the measured share this much
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
 __all__ = ["bays_along_axis", "run_demo", "rock_surface", "shifted_areas", "touch_up_areas"]
@@ -312,15 +313,34 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         if t_areas and deficit > 0.002:
             try:
                 t2 = plan_areas(t_areas, robot, p2, keep_off_points=before_pts).trajectory
-                # The deposition model predicts the touch-up before the boom moves: keep it only
-                # if it makes the lining more uniform.
+                # Before the boom moves, keep the touch-up only if it makes the lining more
+                # uniform by PATCH_MIN_GAIN or more (the seam passes' rule): the measured
+                # thickness (smoothed as above) plus what the deposition model says the touch-up
+                # lays there, on the perceived bays' points. No look at the simulated rock
+                # decides it (until the tenth session one did, on the rock's own thickness); the
+                # figures after it are what that rock gets. Measured: frontal +0.4, dusty +0.4,
+                # large_overbreak +0.7 points on the measured lining; on the rock -0.4, -2.6
+                # and -1.0 on the patched bays, had they been kept.
+                from planner.coverage import deposit, nozzle_poses
+
+                O2, A2, _ = nozzle_poses(t2, robot)
+                add = deposit(bay_pts, np.concatenate([a.normals for a in areas]), O2, A2, t2.dt,
+                              params.flow_rate_m3_s, params.rebound, params.sigma_ref, params.standoff)
+                seen = np.isfinite(smooth)
+                tgt = params.target_thickness
+
+                def even(th) -> float:
+                    return round(float(np.mean(np.abs(th[seen] - tgt) <= 0.1 * tgt)), 4)
+
+                out_d["patches_predicted_on_measured"] = [even(smooth), even(smooth + add)]
                 cand = predicted(cov, t2, t2)
                 out_d["predicted_within_10pct"] = [round(share(cov), 4), round(share(cand), 4)]
                 out_d["predicted_within_10pct_per_bay"] = per_bay(cov, cand)
-                if share(cand) > share(cov):
+                if even(smooth + add) >= even(smooth) + PATCH_MIN_GAIN:
                     cov2, traj2 = cand, t2
                 else:
-                    out_d["patches_rejected"] = "predicted to make the lining less uniform"
+                    out_d["patches_rejected"] = ("predicted to make the measured lining less than "
+                                                  f"{100 * PATCH_MIN_GAIN:.0f} points more uniform")
             except SprayplanError as e:
                 out_d["touch_up_error"] = str(e)
         # The strips along the job's end arches lie behind their flanges, where no scan

@@ -27,6 +27,15 @@ def test_demo_writes_every_file(run_dir):
         assert (run_dir / name).is_file(), name
     m = json.loads((run_dir / "metrics.json").read_text())
     assert set(m["stages_s"]) >= {"simulate", "perceive", "plan", "verify", "coverage", "closed loop"}
+    # the measured patches are kept or not on the second scan and the model alone: the measured
+    # lining's share within +-10 % before and with them, and the rule (2 points or more)
+    from sprayplan.pipeline import PATCH_MIN_GAIN
+
+    loop = m["closed_loop"]
+    if loop.get("touch_up_areas"):
+        before_m, after_m = loop["patches_predicted_on_measured"]
+        assert 0 <= before_m <= 1 and 0 <= after_m <= 1
+        assert ("patches_rejected" in loop) == (after_m < before_m + PATCH_MIN_GAIN)
     # a touch-up the closed loop keeps is written for the rig to run; none, no file
     kept = bool(m["closed_loop"].get("touch_up_time_s"))
     assert (run_dir / "trajectory_touch_up.json").is_file() == kept
