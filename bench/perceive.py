@@ -10,7 +10,9 @@ line refinement (one pair of lines per box, the two longest), ours in the image 
 the arch, the outermost long lines) and ours refined in the whole scan
 (perception/fusion/scan3d.py). Also the ablation of Tables 2 and 3: overlap TN / (TN + FN) and
 precision over every capture, bays found, the merged arch_x errors and the merged planes' errors
-over the whole arch (the true arch's design line against each perceived plane).
+over the whole arch (the true arch's design line against each perceived plane). Last, the
+dusty scene (seeds 3-6) without and with the line refinement's stretched retry in veiled
+images, side by side.
 
 Boxes: the shipped detector when perception/models/ holds it (its time is the ``detect``
 stage), else the simulator's truth boxes (TRUTH BOXES; ``detect`` is then ~0).
@@ -143,6 +145,28 @@ def main() -> None:
         print(f"  seed {seed}: overlap {o:.3f} -> {o2:.3f}  precision {p:.3f} -> {p2:.3f}  bays {len(areas)}  "
               f"merged planes over the arch: median {np.median(over):.1f} max {np.max(over):.1f} cm; "
               f"second selection {ms:.0f} ms per capture")
+
+    print("\ndusty scene (dust 0.7, colour camera), seeds 3-6: the line refinement without -> with the "
+          "stretched retry in veiled images")
+    for seed in (3, 4, 5, 6):
+        scene = sim.load_scene("sim/scenes/dusty.yaml").replace(seed=seed)
+        world = sim.SimWorld(scene, robot=robot)
+        cs = sim.simulate(scene, world=world)
+        calib = _calib(cs)
+        row = []
+        for retry in (False, True):
+            cfg = FusionConfig(lines=LineConfig(stretch_retry=retry))
+            t0 = time.perf_counter()
+            res = [perceive_capture(s.points, i.image, calib, T_frame_lidar=robot.T_base_frame(q, "lidar"),
+                                    frame="base_link", config=cfg,
+                                    **({"detector": detector} if detector else {"boxes": i.boxes}))
+                   for s, i, q in zip(cs.scans, cs.images, cs.joints, strict=True)]
+            ms = (time.perf_counter() - t0) / len(res) * 1e3
+            again, areas = _second_pass(cs, res, robot, calib)
+            over = _plane_errors(areas, np.array([a["x"] for a in cs.truth["arches"]]), world) * 100
+            row.append(f"{len(areas)}/{len(cs.truth['bays'])} bays, over the arch max "
+                       + (f"{np.max(over):5.1f} cm" if len(over) else "    - cm") + f", {ms:4.0f} ms per capture")
+        print(f"  seed {seed}: {row[0]}  ->  {row[1]}")
 
 
 def _second_pass(cs, res, robot, calib):
