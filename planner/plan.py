@@ -360,11 +360,15 @@ def _tolerance_runs(runs: list, O_noz: np.ndarray, A: np.ndarray, geo: tuple, ti
     return [(s0 + a, s0 + b, Q[a:b]) for s0, s1, Q in runs for a, b in _spans(~bad[s0:s1]) if b - a >= 5]
 
 
-def _embed_side(sp, surf, ax: tuple[float, float]) -> tuple[bool, int]:
-    """(side of the apex: s <= apex, arch end: 0 at the low x, 1 at the high) of an embed pass."""
+def _embed_side(sp, surf, ax: tuple[float, float]) -> tuple[tuple[bool, int], np.ndarray]:
+    """An embed pass's side and end, and the profile position s of each of its samples.
+
+    The side is that of the apex (s <= apex), the end the arch's (0 at the low x, 1 at the high).
+    """
     _, near = cKDTree(surf.points).query(sp.surface)
-    return (bool(np.median(surf.s_of_point[near]) <= surf.s_apex),
-            int(np.median(sp.surface @ surf.axis) > 0.5 * (ax[0] + ax[1])))
+    s_pass = surf.s_of_point[near]
+    return ((bool(np.median(s_pass) <= surf.s_apex),
+             int(np.median(sp.surface @ surf.axis) > 0.5 * (ax[0] + ax[1]))), s_pass)
 
 
 def _widen_strips(sp: SprayPass, axis: np.ndarray, extra: list[float]) -> SprayPass:
@@ -664,6 +668,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             if sp.kind == "line" and sp.layer == 0:
                 sp = _widen_strips(sp, surf.axis, [slowed_extra.get((sp.s <= surf.s_apex, e), 0.0)
                                                    if e not in ends else 0.0 for e in (0, 1)])
+            side_of = None  # an embed pass's _embed_side, found when first needed
             best = None
             base_tilts = [_EMBED_LEAN * m_a] if sp.kind == "embed" else tilts + leans
             for tilt in base_tilts:
@@ -717,7 +722,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 if seg.speed < speed - 1e-9:
                     slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
                     if sp.kind == "embed":
-                        key = _embed_side(sp, surf, _ax)
+                        side_of = side_of or _embed_side(sp, surf, _ax)
+                        key = side_of[0]
                         extra = (1 - params.rebound) * params.flow_rate_m3_s * (1 / seg.speed - 1 / speed) \
                             / params.layer_thickness
                         slowed_extra[key] = max(slowed_extra.get(key, 0.0), extra)
@@ -787,9 +793,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                "x_range": [round(float(xm.min()), 3), round(float(xm.max()), 3)],
                                "z_range": [round(float(pts[:, 2].min()), 3), round(float(pts[:, 2].max()), 3)]})
             if sp.kind == "embed" and not mask.all():
-                _, near = cKDTree(surf.points).query(sp.surface)
-                s_pass = surf.s_of_point[near]
-                key = _embed_side(sp, surf, _ax)
+                key, s_pass = side_of or _embed_side(sp, surf, _ax)
                 if not mask.any():  # the whole embed pass is lost
                     failed_sides.add(key)
                 else:

@@ -287,7 +287,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                        "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,
                        "measured_p95_error_mm": round(float(np.percentile(err, 95)) * 1e3, 2) if len(err) else None,
                        "touch_up_areas": len(t_areas), "deficit_m": round(deficit, 4)}
-        from planner.coverage import Coverage
+        from planner.coverage import Coverage, deposit, nozzle_poses
         from planner.seams import plan_seam_passes
 
         def predicted(cov_now, total, extra_traj):
@@ -321,8 +321,6 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
                 # figures after it are what that rock gets. Measured: frontal +0.4, dusty +0.4,
                 # large_overbreak +0.7 points on the measured lining; on the rock -0.4, -2.6
                 # and -1.0 on the patched bays, had they been kept.
-                from planner.coverage import deposit, nozzle_poses
-
                 O2, A2, _ = nozzle_poses(t2, robot)
                 add = deposit(bay_pts, np.concatenate([a.normals for a in areas]), O2, A2, t2.dt,
                               params.flow_rate_m3_s, params.rebound, params.sigma_ref, params.standoff)
