@@ -24,10 +24,16 @@ RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unm
 __all__ = ["bays_along_axis", "run_demo", "rock_surface", "shifted_areas", "touch_up_areas"]
 
 
-def rock_surface(tunnel, T_base_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The simulator's rock (or sprayed) surface in base_link: points, normals, area per point."""
+def rock_surface(tunnel, T_base_world: np.ndarray, mesh_normals: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The simulator's rock (or sprayed) surface in base_link: points, normals, area per point.
+
+    Normals: the design line's (what the deposition model takes: the simulator lays and the
+    second scan measures shotcrete along them), or with ``mesh_normals`` the rock's own (what
+    the nozzle is judged against).
+    """
     P = tunnel.rock_points.reshape(-1, 3)
-    N = tunnel.rock_normals.reshape(-1, 3)
+    N = (tunnel.rock_mesh_normals if mesh_normals else tunnel.rock_normals).reshape(-1, 3)
     ds = np.gradient(tunnel.rock_s)
     dx = np.gradient(tunnel.rock_x)
     A = (ds[:, None] * dx[None, :]).reshape(-1)
@@ -248,7 +254,10 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     P, N, A = rock_surface(tunnel, T_base_world)
     bays = [tuple(float(v) for v in b["x_range"]) for b in caps.truth["bays"]]
     axis_base, bays_base = bays_along_axis(bays, T_base_world)
-    rep = st.run("verify", verify, traj, robot, P, N, params.standoff, max_angle_deg=params.max_angle_deg,
+    # judged against the rock's own normals: until the eleventh session the design line's,
+    # which on large_overbreak's rock read 35 % of the samples over 10 deg, 24 % on the rock
+    rep = st.run("verify", verify, traj, robot, P, rock_surface(tunnel, T_base_world, mesh_normals=True)[1],
+                 params.standoff, max_angle_deg=params.max_angle_deg,
                  keep_off=params.keep_off, geometry_stride=10, clearance_every=0.2)
 
     bar = ProgressBar("coverage")

@@ -85,6 +85,21 @@ def test_rock_lies_within_overbreak_outside_the_design_line(tunnel):
     assert np.std(np.diff(tunnel.rock_offset, axis=1)) > 0.005  # roughness is there
 
 
+def test_rock_mesh_normals_are_the_rocks_own():
+    smooth = build_tunnel(load_scene(None).replace(**{"tunnel.overbreak": 0.0, "tunnel.roughness": 0.0}))
+    inner = (slice(2, -2), slice(2, -2))  # away from the floor's corner and the grid's ends
+    assert np.allclose(smooth.rock_mesh_normals[inner], smooth.rock_normals[inner], atol=0.02)
+    rough = build_tunnel(load_scene("sim/scenes/large_overbreak.yaml"))
+    n, G = rough.rock_mesh_normals, rough.rock_points
+    assert np.allclose(np.linalg.norm(n, axis=2), 1)
+    # perpendicular to the rock's own tangents, on the tunnel's side
+    for t in (G[2:, 1:-1] - G[:-2, 1:-1], G[1:-1, 2:] - G[1:-1, :-2]):
+        t = t / np.linalg.norm(t, axis=2, keepdims=True)
+        assert np.abs(np.einsum("ijk,ijk->ij", n[1:-1, 1:-1], t)).max() < 1e-9
+    c = np.einsum("ijk,ijk->ij", n, rough.rock_normals)
+    assert c.min() > 0 and np.degrees(np.arccos(np.median(c))) > 10  # they lean off the design line
+
+
 def test_arches_are_i_sections_at_their_x(tunnel):
     v = tunnel.vertices
     for k, x in enumerate(tunnel.arch_x):

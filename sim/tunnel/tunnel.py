@@ -98,6 +98,20 @@ class Tunnel:
         out[..., 1:] = nrm[:, None, :]
         return out
 
+    @property
+    def rock_mesh_normals(self) -> np.ndarray:
+        """(ns, nx, 3) unit normals of the rock (or sprayed) surface itself at its vertices, into the tunnel.
+
+        From the grid's neighbours (central differences along s and x, one-sided at the
+        edges): on rough or overbroken rock they lean off the design line's normals
+        (``rock_normals``) by what the rock does (large_overbreak: 22 deg median per vertex).
+        """
+        G = self.rock_points
+        n = np.cross(np.gradient(G, axis=0), np.gradient(G, axis=1))
+        n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
+        n[np.einsum("ijk,ijk->ij", n, self.rock_normals) < 0] *= -1
+        return n
+
     def design_line(self, spacing: float = 0.1, x: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Design line samples at world ``x``: (points (N, 3), inward normals (N, 3), s (N,)) [m]."""
         yz, nrm, s = self.profile.sample(spacing)
