@@ -242,11 +242,12 @@ def test_inclined_demo_looks_again_and_finds_every_bay(tmp_path):
 @pytest.mark.slow
 def test_large_overbreak_demo_moves_the_rig_where_the_first_bay_is_reached(tmp_path):
     """The plan from where large_overbreak's rig stands leaves its first bay's lower walls out of
-    the boom's reach (measured 1.53 m^2) and says they reach from 1.0 m back: the demo moves the
-    rig there before spraying (0.04 m^2 left) and plans and sprays everything from there. Its
+    the boom's reach (measured 1.22 m^2) and says they reach from 0.5 m back: the demo moves the
+    rig there before spraying (0.03 m^2 left) and plans and sprays everything from there. Its
     files are then in the moved base_link: the thickness recomputed from trajectory.json (and
     the touch-up) alone agrees with thickness.ply, on the first bay, which the move serves
-    (measured before / after the touch-up 80.5 / 89.4 % within +-10 %; 62.6 / 66.3 % unmoved)."""
+    (measured before / after the touch-up 86.9 / 94.2 % within +-10 %; tenth session, before the
+    areas' normals were the rock's planes: 1.53 m^2 from 1.0 m back, 80.5 / 89.4 %)."""
     from perception.io import read_ply
 
     out = _demo_of("large_overbreak", tmp_path / "lo")
@@ -285,4 +286,4 @@ def test_large_overbreak_demo_moves_the_rig_where_the_first_bay_is_reached(tmp_p
         final = final + _independent_thickness(G, pick, json.loads(touch.read_text()), *args)
     rel = np.abs(thick[pick] - final) / np.maximum(final, 5e-3)
     assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
-    assert "the rig moved -1.0 m" in (out / "report.html").read_text()
+    assert f"the rig moved {move['shift_m']:+.1f} m" in (out / "report.html").read_text()

@@ -336,6 +336,72 @@ def test_voxel_merge_and_overlap_precision():
         overlap_precision(found, truth[:3])
 
 
+def test_plane_normals_fit_the_points_within_the_radius_not_the_given_normals():
+    from perception.fusion.voxel import plane_normals
+
+    rng = np.random.default_rng(3)
+    # rings 0.2 m apart across a plane tilted 20 deg, 1.5 cm of range noise; the given normals
+    # lean 15 deg off at random, as one capture's rings give them on rough rock
+    u, v = np.meshgrid(np.arange(0, 2.0, 0.02), np.arange(0, 2.0, 0.2))
+    n_true = np.array([math.sin(math.radians(20)), 0.0, math.cos(math.radians(20))])
+    e1 = np.array([n_true[2], 0.0, -n_true[0]])
+    e2 = np.array([0.0, 1.0, 0.0])
+    P = u.reshape(-1, 1) * e1 + v.reshape(-1, 1) * e2 + rng.normal(0, 0.015, (u.size, 1)) * n_true
+    lean = rng.normal(0, 1, (u.size, 3))
+    lean -= (lean @ n_true)[:, None] * n_true
+    lean /= np.linalg.norm(lean, axis=1, keepdims=True)
+    N = math.cos(math.radians(15)) * n_true + math.sin(math.radians(15)) * lean
+    N[::2] *= -1  # the side comes from the given normal, point by point
+    out = plane_normals(P, N, 0.45)
+    assert np.allclose(np.linalg.norm(out, axis=1), 1)
+    assert np.all(np.einsum("ij,ij->i", out, N) > 0)
+    off = np.degrees(np.arccos(np.clip(np.abs(out @ n_true), -1, 1)))
+    given = np.degrees(np.arccos(np.clip(np.abs(N @ n_true), -1, 1)))
+    assert np.median(given) > 14 and np.median(off) < 1.0 and off.max() < 3.0
+    # a point alone keeps its own normal
+    lone = plane_normals(np.r_[P, [[30.0, 30.0, 30.0]]], np.r_[N, [[1.0, 0, 0]]], 0.45)
+    assert np.allclose(lone[-1], [1.0, 0, 0])
+
+
+@pytest.mark.slow
+def test_area_normals_follow_the_rough_rock(boom, monkeypatch):
+    """large_overbreak's rock leans off its design line by up to 0.4 m of overbreak. Each
+    capture's rings gave its bays normals 5.8 deg (median) and 13 deg (p90) off the rock's own
+    over a footprint; the areas' normals are now the planes of every capture's points."""
+    from scipy.spatial import cKDTree
+
+    import sim
+    from perception.fusion import merge
+    from sprayplan.pipeline import rock_surface
+
+    scene = sim.load_scene("sim/scenes/large_overbreak.yaml").replace(seed=SEED)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, world=world)
+    results = [_perceive(cs, k, boom, FusionConfig()) for k in range(len(cs.scans))]
+    R, Nr, _ = rock_surface(world.tunnel, np.linalg.inv(world.T_world_base), mesh_normals=True)
+    rock = cKDTree(R)
+
+    def off_rock(areas):  # [deg] the areas' mean normal within a footprint (2 sigma_ref) off the rock's
+        P = np.concatenate([a.points for a in areas])
+        N = np.concatenate([a.normals for a in areas])
+        X = P[::5]
+        X = X[rock.query(X)[0] < 0.12]  # on the rock (3 % of the points are arch steel left in the bays)
+
+        def mean(tree, normals):
+            m = np.array([normals[i].sum(axis=0) for i in tree.query_ball_point(X, 0.3)])
+            return m / np.linalg.norm(m, axis=1, keepdims=True)
+
+        c = np.einsum("ij,ij->i", mean(rock, Nr), mean(cKDTree(P), N))
+        return np.percentile(np.degrees(np.arccos(np.clip(c, -1, 1))), [50, 90])
+
+    ours = off_rock(merge_captures(results)[0])
+    monkeypatch.setattr(merge, "AREA_NORMAL_RADIUS", 0.0)
+    captures = off_rock(merge_captures(results)[0])
+    assert captures[0] > 4.5 and captures[1] > 10.0, captures  # the captures' own normals
+    assert ours[0] < 3.5 and ours[1] < 8.0, (ours, captures)
+    print("footprint normals off the rock, median / p90 [deg]: captures", captures, "ours", ours)
+
+
 def _with_shipped_detector(cs, boom):
     """Every capture of a simulated capture set perceived with the shipped detector's boxes."""
     from perception.detection import ArchDetector

@@ -40,7 +40,7 @@ import numpy as np
 
 from perception.area import SprayArea
 from perception.fusion.pipeline import CaptureResult, FusionConfig, reselect_capture
-from perception.fusion.voxel import voxel_merge
+from perception.fusion.voxel import plane_normals, voxel_merge
 
 __all__ = ["merge_captures", "merge_reselected", "merged_planes", "select_between_merged"]
 
@@ -57,6 +57,8 @@ OBLIQUE_SHIFT = 0.42
 MAX_OBLIQUE_SHIFT = 0.03
 NOISE_CELL = 0.25
 NOISE_MIN = 10
+# a spray area's normals: the rock's plane over 3 sigma_ref of the default footprint
+AREA_NORMAL_RADIUS = 0.45
 
 
 def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
@@ -174,16 +176,32 @@ def merged_planes(areas: Sequence[SprayArea]) -> np.ndarray:
     return out
 
 
-def _areas(bays: dict[int, list], planes: list, frame: str, voxel: float) -> list[SprayArea]:
-    """One area per bay k: its observations' points voxel-averaged, between planes k and k + 1."""
-    areas = []
+def _areas(bays: dict[int, list], planes: list, frame: str, voxel: float,
+           normal_radius: float | None = None) -> list[SprayArea]:
+    """One area per bay k: its observations' points voxel-averaged, between planes k and k + 1.
+
+    Normals: each point's plane over every bay's points within ``normal_radius`` [m]
+    (``plane_normals``; default ``AREA_NORMAL_RADIUS``; 0: the voxels' mean normals of the
+    captures).
+    """
+    normal_radius = AREA_NORMAL_RADIUS if normal_radius is None else normal_radius
+    merged = {}
     for k in sorted(bays):
-        bs = bays[k]
-        P = np.concatenate([b.points for b in bs])
-        N = np.concatenate([b.normals for b in bs])
+        P = np.concatenate([b.points for b in bays[k]])
+        N = np.concatenate([b.normals for b in bays[k]])
         P, N = voxel_merge(P, N, voxel)
         ok = np.linalg.norm(N, axis=1) > 0.5  # normals that contradict each other: not one surface
-        P, N = P[ok], N[ok]
+        merged[k] = (P[ok], N[ok])
+    if normal_radius and merged:
+        # every bay's normals again from all the bays' points (a bay's plane at its edge takes
+        # the rock beyond its arch too), over the scale of a footprint
+        sizes = np.cumsum([len(P) for P, _ in merged.values()])[:-1]
+        refit = plane_normals(np.concatenate([P for P, _ in merged.values()]),
+                              np.concatenate([N for _, N in merged.values()]), normal_radius)
+        merged = {k: (P, Nk) for (k, (P, _)), Nk in zip(merged.items(), np.split(refit, sizes), strict=True)}
+    areas = []
+    for k, (P, N) in merged.items():
+        bs = bays[k]
         w = np.array([len(b.raw_index) for b in bs], dtype=float)
         score = float(np.average([b.score for b in bs], weights=w))
         pl, pr = planes[k], planes[k + 1]
