@@ -27,7 +27,7 @@ def voxel_merge(points: np.ndarray, normals: np.ndarray | None, size: float) -> 
     return out, N / np.where(norm > 1e-12, norm, 1.0) * (mean_len > 0.5)
 
 
-def plane_normals(points: np.ndarray, normals: np.ndarray, radius: float, voxel: float = 0.08) -> np.ndarray:
+def plane_normals(points: np.ndarray, normals: np.ndarray, radius: float, voxel: float = 0.1) -> np.ndarray:
     """Unit normals (N, 3) of the plane fitted (PCA) to all ``points`` within ``radius`` [m] of each.
 
     Each point takes the plane of the points within ``radius`` of its ``voxel`` [m] cell's
@@ -36,6 +36,8 @@ def plane_normals(points: np.ndarray, normals: np.ndarray, radius: float, voxel:
     come from each capture's rings, a few tens of centimetres apart, over 0.3 m: on rough rock
     they read 5.8 deg (median) and 13 deg (p90) off the rock's own over a 0.3 m footprint
     (large_overbreak), planes over every capture's points within 0.45 m 2.4 and 5.2 deg.
+    10 cm cells: 0.3 s for 61k points (the circular demo's), within 0.4 deg (median) and 1.3
+    deg (p99) of 4 cm cells; 8 cm cells took twice as long.
     """
     from scipy.sparse import csr_matrix
     from scipy.spatial import cKDTree
