@@ -28,15 +28,17 @@ def rock_surface(tunnel, T_base_world: np.ndarray, mesh_normals: bool = False
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The simulator's rock (or sprayed) surface in base_link: points, normals, area per point.
 
+    Areas: ``Tunnel.rock_areas`` (until the eleventh session the design line's cells, which
+    left overbroken rock's extra area out of the bays' lower bounds: on large_overbreak the
+    model's thickness over them held 91.8 % of the volume sprayed, 95.8 % over these).
+
     Normals: the design line's (what the deposition model takes: the simulator lays and the
     second scan measures shotcrete along them), or with ``mesh_normals`` the rock's own (what
     the nozzle is judged against).
     """
     P = tunnel.rock_points.reshape(-1, 3)
     N = (tunnel.rock_mesh_normals if mesh_normals else tunnel.rock_normals).reshape(-1, 3)
-    ds = np.gradient(tunnel.rock_s)
-    dx = np.gradient(tunnel.rock_x)
-    A = (ds[:, None] * dx[None, :]).reshape(-1)
+    A = tunnel.rock_areas.reshape(-1)
     R, t = T_base_world[:3, :3], T_base_world[:3, 3]
     return P @ R.T + t, N @ R.T, A
 

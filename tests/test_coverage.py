@@ -136,3 +136,32 @@ def test_bays_of_a_turned_rig_are_cut_along_the_tunnel_axis():
     inside = np.array([[9.05, 4.5, 1.0, 1.0], [9.75, -4.5, 1.0, 1.0]]) @ T_bw.T
     assert (bay_share(inside[:, :3] @ axis, *bays[0]) == 1.0).all()
     assert (bay_share(inside[:, :3] @ axis, *bays[1]) == 0.0).all()
+
+
+def test_the_rock_areas_hold_the_volume_sprayed_on_overbroken_rock():
+    """The model's thickness over the demo's rock areas is the volume the nozzle lays. On
+    large_overbreak's rock, up to 0.4 m behind the design line, the design line's own cells
+    held 1-6 % less (the bays' lower bounds were that much short)."""
+    import sim
+    from sprayplan.pipeline import rock_surface
+
+    tunnel = sim.build_tunnel(sim.load_scene("sim/scenes/large_overbreak.yaml"))
+    P, N, A = rock_surface(tunnel, np.eye(4))
+    design = (np.gradient(tunnel.rock_s)[:, None] * np.gradient(tunnel.rock_x)[None, :]).reshape(-1)
+    smooth = sim.build_tunnel(sim.load_scene(None).replace(**{"tunnel.overbreak": 0.0, "tunnel.roughness": 0.0}))
+    cells = np.gradient(smooth.rock_s)[:, None] * np.gradient(smooth.rock_x)[None, :]
+    assert np.allclose(smooth.rock_areas[1:-1], cells[1:-1], rtol=0.01)  # on the design line: its cells
+    assert A.sum() > 1.04 * design.sum()
+    q = 0.9 * 10.0 / 3600  # (1 - rebound) Q of 10 m3/h, for 1 s
+    rng = np.random.default_rng(5)
+    held, held_design = [], []
+    for k in rng.choice(np.flatnonzero((P[:, 2] > 1.5) & (P[:, 2] < 3.0)
+                                       & (P[:, 0] > 4.0) & (P[:, 0] < 12.0)), 8, replace=False):
+        # the nozzle 1.5 m off the rock along the design normal, aimed back at it
+        O, Ax = P[k] + 1.5 * N[k], -N[k]
+        t = deposit(P, N, O[None], Ax[None], 1.0, 10.0 / 3600, 0.1, 0.15, 1.5)
+        held.append((t * A).sum() / q)
+        held_design.append((t * design).sum() / q)
+    assert np.all(np.abs(np.array(held) - 1) < 0.03), held
+    print("volume held over the rock areas / the design cells:", np.round(held, 3), np.round(held_design, 3))
+    assert np.median(held_design) < 0.97, held_design  # the design cells miss the rock's extra area

@@ -85,7 +85,12 @@ def test_demo_writes_every_file(run_dir):
     assert rescan["captures"] == rescan["captures_before"] + 1 and rescan["patches"][0]["area_id"] == 2
     assert [b["unobserved_m2"] for b in m["plan"]["bays"]] == [0.0] * 3
     assert v["geometry_violation_share"]["standoff"] < 0.01
-    assert sum(b["area_m2"] for b in cov["bays"]) == pytest.approx(3 * cov["bays"][1]["area_m2"], rel=1e-6)
+    # each bay's area is the rock's between its arches: the design line's (bay width times the
+    # profile's length) and the little more that its 0.1 m of overbreak stands out
+    prof = m["thickness_grid"]["s"][-1] - m["thickness_grid"]["s"][0]
+    for b in cov["bays"]:
+        design = (b["x_range"][1] - b["x_range"][0]) * prof
+        assert design < b["area_m2"] < 1.02 * design
     html = (run_dir / "report.html").read_text()
     assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
     assert "Looked again before planning" in html  # the rescan's patches and view joints

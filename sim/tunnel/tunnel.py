@@ -112,6 +112,21 @@ class Tunnel:
         n[np.einsum("ijk,ijk->ij", n, self.rock_normals) < 0] *= -1
         return n
 
+    @property
+    def rock_areas(self) -> np.ndarray:
+        """(ns, nx) area of the rock (or sprayed) surface each vertex stands for, across the design normal [m^2].
+
+        The grid cell's area on the rock seen along the design line's normal: what a layer laid
+        along that normal (``sprayed``, the deposition model's thickness) covers. Overbroken
+        rock stands farther out than the design line, so it is larger than the design line's
+        cell (large_overbreak: 16.0-16.2 m^2 per 0.8 m bay against 15.4); the rock's bumps under
+        a cell do not add to it.
+        """
+        G = self.rock_points
+        c = np.cross(np.gradient(G, self.rock_s, axis=0), np.gradient(G, self.rock_x, axis=1))
+        cell = np.gradient(self.rock_s)[:, None] * np.gradient(self.rock_x)[None, :]
+        return np.abs(np.einsum("ijk,ijk->ij", c, self.rock_normals)) * cell
+
     def design_line(self, spacing: float = 0.1, x: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Design line samples at world ``x``: (points (N, 3), inward normals (N, 3), s (N,)) [m]."""
         yz, nrm, s = self.profile.sample(spacing)
