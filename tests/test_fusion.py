@@ -402,6 +402,22 @@ def test_area_normals_follow_the_rough_rock(boom, monkeypatch):
     print("footprint normals off the rock, median / p90 [deg]: captures", captures, "ours", ours)
 
 
+def test_a_capture_off_on_the_arches_others_place_is_off_on_the_one_it_alone_places():
+    from perception.fusion.merge import _off_captures
+
+    # captures 0-3 see arches 0-2 (groups); capture 3 alone places arch 3 by its hits
+    obs = [(r, j, None) for r in range(4) for j in range(3)] + [(3, 3, None)]
+    group = np.array([j for _, j, _ in obs])
+    placed = np.ones(len(obs), bool)
+    off = np.zeros(len(obs), bool)
+    off[[9, 10]] = True  # capture 3's arches 0 and 1 lie off the others'
+    off[0] = True  # capture 0 off on one arch only
+    sus = _off_captures(obs, group, placed, off)
+    assert sus.tolist() == [False] * 9 + [True] * 4  # all of capture 3's, its own arch 3 too
+    off[10] = False  # off on one arch of three: not a capture that misplaces what it sees
+    assert not _off_captures(obs, group, placed, off).any()
+
+
 def _with_shipped_detector(cs, boom):
     """Every capture of a simulated capture set perceived with the shipped detector's boxes."""
     from perception.detection import ArchDetector

@@ -57,6 +57,9 @@ OBLIQUE_SHIFT = 0.42
 MAX_OBLIQUE_SHIFT = 0.03
 NOISE_CELL = 0.25
 NOISE_MIN = 10
+# a capture off on this many arches that others place (and on half those it shares) is off on all
+OFF_CAPTURE_MIN = 2
+SUSPECT_WEIGHT = 1e-3  # its planes count only where nothing else sees the arch
 # a spray area's normals: the rock's plane over 3 sigma_ref of the default footprint
 AREA_NORMAL_RADIUS = 0.45
 
@@ -97,6 +100,8 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         # angles taken for the arch: inclined seed 16's crown view, 22 cm) tilts the pooled
         # normal: it is left out of it, and its plane counts as one the scan did not place.
         off = _hits_off(obs, group, placed, n_fit, noise)
+        suspect = _off_captures(obs, group, placed, off)
+        off |= suspect & placed
         if off.any():
             placed &= ~off
             skip = {id(p) for (_, _, p), o in zip(obs, off, strict=True) if o}
@@ -108,6 +113,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
         s_all = np.array([_offset(p, n_mean, noise) for _, _, p in obs])
         # where the scan placed an arch by its hits, other observations of it count little
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
+        w_all = np.where(suspect, w_all * SUSPECT_WEIGHT, w_all)
     offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g)
@@ -237,6 +243,30 @@ def _hits_off(obs: list, group: np.ndarray, placed: np.ndarray, n: np.ndarray,
         if m.sum() >= 3:
             off[m] = np.abs(s[m] - _weighted_median(s[m], w[m])) > HITS_AGREE
     return off
+
+
+def _off_captures(obs: list, group: np.ndarray, placed: np.ndarray, off: np.ndarray) -> np.ndarray:
+    """Per observation: whether its capture's hits lie off (``off``) on most arches others place too.
+
+    Such a capture misplaces what it sees (the dusty scene's rescan view up the crown on a 9.7 m
+    telescope: all three of its arches 17-22 cm short); where it alone placed an arch by its
+    hits (the job's end arch, which the other captures saw beyond their images by rock depth
+    only) its plane won the arch (11.86 m for 12.0). It needs ``OFF_CAPTURE_MIN`` arches off,
+    and at least half of those it shares.
+    """
+    caps = np.array([r for r, _, _ in obs])
+    shared = np.zeros(len(obs), bool)
+    for gi in np.unique(group):
+        m = (group == gi) & placed
+        if m.sum() >= 3:
+            shared |= m
+    out = np.zeros(len(obs), bool)
+    for r in np.unique(caps):
+        m = caps == r
+        n_off, n_shared = int((off & m).sum()), int((shared & m).sum())
+        if n_off >= OFF_CAPTURE_MIN and n_off >= 0.5 * n_shared:
+            out |= m
+    return out
 
 
 def _pooled_normal(members: list[list], n_mean: np.ndarray, skip: set | None = None) -> np.ndarray | None:
