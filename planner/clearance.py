@@ -65,6 +65,7 @@ class Clearance:
         self.radius = np.concatenate(rad)
         self.owner = np.concatenate([np.full(len(lp), i) for i, lp in enumerate(self.local)])
         self.cap = float(cap) + float(self.radius.max())
+        self._grid = _near_grid(np.asarray(surface_points, float).reshape(-1, 3), self.cap)
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """Sample points of nozzle and shapes at joints ``q``, shape (M, 3), base frame."""
@@ -81,7 +82,50 @@ class Clearance:
         W = np.concatenate([self.points(q) for q in Q])
         if offset is not None:
             W = W + np.asarray(offset, float)
-        dist, _ = self.tree.query(W, distance_upper_bound=self.cap)
+        dist = np.full(len(W), np.inf)
+        near = self._near(W)
+        if near.any():
+            dist[near] = self.tree.query(W[near], distance_upper_bound=self.cap)[0]
         clear = (np.minimum(dist, self.cap) - np.tile(self.radius, len(Q))).reshape(len(Q), -1)
         j = np.argmin(clear, axis=1)
         return clear[np.arange(len(Q)), j], [self.names[self.owner[k]] for k in j]
+
+    def _near(self, W: np.ndarray) -> np.ndarray:
+        """Which points (N, 3) may lie within ``cap`` of the surface (the others are not searched)."""
+        if self._grid is None:
+            return np.ones(len(W), bool)
+        origin, size, near = self._grid
+        c = np.floor((W - origin) / size).astype(np.int64)
+        inside = np.all((c >= 0) & (c < near.shape), axis=1)
+        out = np.zeros(len(W), bool)
+        ci = c[inside]
+        out[inside] = near[ci[:, 0], ci[:, 1], ci[:, 2]]
+        return out
+
+
+_GRID_MAX_CELLS = 4_000_000
+
+
+def _near_grid(P: np.ndarray, cap: float) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """(origin, cell size, cells within ``cap`` of a point of ``P``) of a voxel grid, or None.
+
+    The boom spends nearly all its time metres from the rock: a point whose cell no surface
+    point's cell lies within ``cap`` of is farther than ``cap`` and needs no tree search (the
+    planner's clearance checks took 0.6 of its 2.5 s per bay on the Kd-tree). Conservative:
+    cells are marked ``ceil(cap / size) + 1`` cells (Chebyshev) around every occupied one.
+    """
+    from scipy.ndimage import binary_dilation
+
+    if len(P) == 0 or not np.isfinite(cap) or cap <= 0:
+        return None
+    size = max(cap / 2.0, 0.05)
+    k = int(np.ceil(cap / size)) + 1
+    origin = P.min(axis=0) - (k + 1) * size
+    dims = np.floor((P.max(axis=0) - origin) / size).astype(np.int64) + k + 2
+    if np.prod(dims) > _GRID_MAX_CELLS:
+        return None
+    occ = np.zeros(tuple(dims), bool)
+    c = np.floor((P - origin) / size).astype(np.int64)
+    occ[c[:, 0], c[:, 1], c[:, 2]] = True
+    near = binary_dilation(occ, structure=np.ones((3, 3, 3), bool), iterations=k)
+    return origin, size, near

@@ -158,14 +158,12 @@ class ProfileSurface:
             object.__setattr__(self, "_kd3", tree3)
         # Normals: the mean over a footprint-sized ball in 3-D around each sample (the surface
         # the jet meets), so that folds of the (x, s) map on rough rock do not mix far points.
-        balls = tree3.query_ball_point(P, normal_radius if normal_radius else radius)
-        few = np.fromiter((len(b) < 3 for b in balls), bool, len(balls))
-        for i in np.flatnonzero(few):
-            balls[i] = [0]  # placeholder: these take the profile's normal below
-        lens = np.fromiter((len(b) for b in balls), int, len(balls))
-        members = np.concatenate(balls).astype(int)
-        starts = np.r_[0, np.cumsum(lens)[:-1]]
-        N = np.add.reduceat(nrms[members], starts, axis=0)
+        # (the pairs from one sparse query, summed by bincount: no Python list per sample)
+        pairs = cKDTree(P).sparse_distance_matrix(tree3, normal_radius if normal_radius else radius,
+                                                  output_type="ndarray")
+        i, j = pairs["i"], pairs["j"]
+        few = np.bincount(i, minlength=len(P)) < 3
+        N = np.stack([np.bincount(i, weights=nrms[j, k], minlength=len(P)) for k in range(3)], axis=1).astype(float)
         # Where the footprint holds (almost) no data (a far crown seen at grazing angles) the
         # fitted profile's normal there, not that of the nearest points, which may lie a metre away.
         N[few] = N_prof[few]

@@ -603,3 +603,27 @@ def test_the_strip_beside_an_embed_pass_that_the_limits_slow_is_left_wider(boom,
     cap = before / 3  # at most a third of a line at each end
     assert np.allclose(before - after, 2 * np.minimum(extra, cap), atol=2 * p.sample_step)
     assert np.allclose(wall_lines(planned, 1), wall_lines(slow, 1))  # the second layer runs arch to arch
+
+
+def test_clearance_skips_only_points_farther_than_its_cap(boom):
+    """The voxel grid that spares the Kd-tree the boom's far points gives the tree's answer."""
+    from planner.clearance import Clearance
+
+    rng = np.random.default_rng(0)
+    bay = synth_bay(10.075, 10.925, 0, seed=0)
+    lo, hi = boom.limits.lower, boom.limits.upper
+    Q = lo + (hi - lo) * rng.random((1500, len(lo)))
+    for cap in (0.4, 1.5):
+        fast, plain = Clearance(boom, bay.points, cap=cap), Clearance(boom, bay.points, cap=cap)
+        plain._grid = None
+        c_fast, who_fast = fast.of(Q)
+        c_plain, who_plain = plain.of(Q)
+        assert np.array_equal(c_fast, c_plain) and who_fast == who_plain
+        assert 0.02 < np.mean(c_plain < cap) < 0.98  # near and far configurations both checked
+    # a lone point a hair inside the cap of the nozzle, every way round, is searched and found
+    noz = Clearance(boom, bay.points, cap=0.4).points(Q[0])[0]
+    for u in rng.normal(size=(20, 3)):
+        one = Clearance(boom, np.array([noz + u / np.linalg.norm(u) * (0.56 - 1e-3)]), cap=0.4)
+        assert one.cap == pytest.approx(0.56)  # 0.4 and the largest shape radius, 0.16
+        assert one._near(noz[None])[0]
+        assert one.tree.query(noz)[0] < one.cap
