@@ -91,7 +91,8 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
     ``s_step`` along the profile. A pass at each offset of ``_OFFSETS`` adds a Gaussian band
     across the arch (the footprint's profile across a straight pass); its speed is chosen to
     make the most of the strip within +-10 %; of the passes within ``tolerance`` of the best
-    share, the fastest is kept, when it lifts that share by ``min_gain`` or more.
+    share, the one whose strip's median lies nearest the target is kept, when it lifts that
+    share by ``min_gain`` or more.
     """
     sig = params.sigma_ref
     depth = 3 * sig if depth is None else depth
@@ -116,12 +117,16 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
             d = f * sig
             shape = np.exp(-((rows + d) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
             for v in np.geomspace(params.min_speed, params.max_speed, 60):
-                tried.append((_within(t0 + (q / v) * shape[:, None], W, T), d, float(v)))
+                t1 = t0 + (q / v) * shape[:, None]
+                tried.append((_within(t1, W, T), d, float(v), abs(float(np.median(t1)) - T)))
         top = max(t[0] for t in tried)
         if top < base + min_gain:
             continue
-        # of the passes within ``tolerance`` of the best, the fastest: the least material and time
-        best = max((t for t in tried if t[0] >= top - tolerance), key=lambda t: t[2])
+        # of the passes within ``tolerance`` of the best, the one whose strip's median lies
+        # nearest the target: the fastest (until the eleventh session) left the strip at the
+        # band's lower edge, and what the model does not see (large_overbreak's end arch: 91-93
+        # mm on the rock for 98 % predicted within) took it under
+        best = min((t for t in tried if t[0] >= top - tolerance), key=lambda t: (t[3], -t[2]))
         lack = float(np.median(T - t0[0])) * 1e3
         out.append(SeamPass(areas[i].id, c + outward * best[1], c, outward, best[2], base, best[0], lack))
     return out

@@ -173,7 +173,8 @@ def test_coverage_agrees_with_an_independent_recomputation(run_dir):
     if touch:
         # the strip along the job's first arch (the middle line of the rock grid there), which
         # the seam passes fill: thin after the job, within +-10 % after the touch-up, recomputed
-        # from the two trajectory files alone (measured: 66.5 -> 91.7 mm median on the default demo)
+        # from the two trajectory files alone (measured: 66.5 -> 91.7 mm median on the default demo
+        # in the tenth session; the passes now lay the strip to the target, not its lower edge)
         x0 = cov["bays"][0]["x_range"][0]
         seam = rng.choice(np.flatnonzero((np.abs(x - x0) < 1e-3) & (P[:, 2] > 1.0)), 30, replace=False)
         t0 = _independent_thickness(G, seam, traj, Q, reb, sig_ref, so)

@@ -64,6 +64,9 @@ def test_a_seam_pass_fills_the_strip_behind_the_flange_the_comb_leaves_thin(boom
         after = _strip(bay, res.trajectory, boom, p, s.arch_x, -s.outward, t3)
         mid_before, mid_after = np.median(before[0]), np.median(after[0])
         assert mid_before < 0.85 * T and 0.9 * T <= mid_after <= 1.1 * T, (mid_before, mid_after)
+        # the strip is laid to the target, not to the band's lower edge (the fastest pass within
+        # a point of the best did that: the arch's middle 94.4 mm, the strip 97.3; now 103.6, 99.5)
+        assert abs(mid_after - T) <= 0.05 * T and abs(np.median(after) - T) <= 0.015 * T, (mid_after, np.median(after))
         inside = lambda t: np.mean(np.abs(t - T) <= 0.1 * T)  # noqa: E731
         assert inside(after) > inside(before) + 0.1
 
