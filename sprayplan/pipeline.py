@@ -258,8 +258,8 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     axis_base, bays_base = bays_along_axis(bays, T_base_world)
     # judged against the rock's own normals: until the eleventh session the design line's,
     # which on large_overbreak's rock read 35 % of the samples over 10 deg, 24 % on the rock
-    rep = st.run("verify", verify, traj, robot, P, rock_surface(tunnel, T_base_world, mesh_normals=True)[1],
-                 params.standoff, max_angle_deg=params.max_angle_deg,
+    N_rock = tunnel.rock_mesh_normals.reshape(-1, 3) @ T_base_world[:3, :3].T
+    rep = st.run("verify", verify, traj, robot, P, N_rock, params.standoff, max_angle_deg=params.max_angle_deg,
                  keep_off=params.keep_off, geometry_stride=10, clearance_every=0.2)
 
     bar = ProgressBar("coverage")
