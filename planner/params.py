@@ -49,6 +49,13 @@ class SprayParams:
             deg that reaches; the bay report lists those parts (``leaned``) and the trajectory
             their time intervals, which the verifier judges against their planned lean. At or
             below max_angle_deg: such parts are left unsprayed and reported unreachable.
+        skip_out_of_tolerance: turn the spray off on every sample where the jet would leave
+            the verifier's tolerances (standoff band, angle, planned lean) on the areas' own
+            surface: rough rock whose footprints the smoothed path cannot follow (rubble at a
+            wall's foot). The bay report lists those parts (``out_of_tolerance``) and counts
+            them unsprayed; the trajectory then verifies on that surface. Off (the default):
+            they are sprayed with the nozzle on the smoothed surface, as on rough rock in
+            practice, and the verifier counts them.
         sample_step: nozzle path spacing for IK [m].
         smoothing: Gaussian smoothing length of pass paths [m] (normals: twice that).
         dt: trajectory sample period [s], at most 0.02.
@@ -73,6 +80,7 @@ class SprayParams:
     embed_speed: float = 0.3
     seam_embed_factor: float = 1.15
     max_lean_deg: float = 45.0
+    skip_out_of_tolerance: bool = False
     sample_step: float = 0.02
     smoothing: float = 0.1
     dt: float = 0.02

@@ -68,6 +68,10 @@ class BayReport:
             bridged along the profile, not measured (on the demo, the far bay's crown, which no
             ring of the LiDAR reaches). A rescan from another pose would see it.
         unobserved_z: [lowest, highest] z of that part [m], [] when none.
+        out_of_tolerance: with ``skip_out_of_tolerance``, the stretches where the spray was
+            turned off because the jet would leave the verifier's tolerances on the surface:
+            {"kind", "samples", "area_m2", "x_range", "z_range"}; their line and turnaround
+            area (length x spacing, a layer's share) is counted in ``unreachable_m2``.
 
     """
 
@@ -88,6 +92,7 @@ class BayReport:
     unobserved_m2: float = 0.0
     unobserved_z: tuple = ()
     rig_shift_m: float | None = None
+    out_of_tolerance: tuple = ()
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -856,10 +861,106 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     except SprayplanError:
         # the way home would cross a joint limit: come to rest where the last pass ended
         segments.append(ruckig_move(lim, state, (np.clip(state[0], ik.lower, ik.upper), zero, zero), -1, "stop"))
-    t, q, qd, qdd, spray, _ = sample_segments(segments, params.dt)
+    t, q, qd, qdd, spray, seg_of = sample_segments(segments, params.dt)
+    leaned_iv = _leaned_intervals(segments)
+    if params.skip_out_of_tolerance:
+        spray, reports = _skip_out_of_tolerance(robot, q, spray, seg_of, segments, leaned_iv, params,
+                                                verifier_surface(), reports)
     traj = JointTrajectory(robot.joint_names, params.dt, t, q, qd, qdd, spray,
                            {"flow_rate_m3_s": params.flow_rate_m3_s, "rebound": params.rebound,
                             "sigma_ref": params.sigma_ref, "standoff": params.standoff,
                             "target_thickness": params.target_thickness},
-                           lim.as_dict(), _leaned_intervals(segments))
+                           lim.as_dict(), leaned_iv)
     return PlanResult(traj, tuple(reports), tuple(segments))
+
+
+_SKIP_MIN_ON = 0.2  # [s] a spray-on stretch between two skipped ones shorter than this is skipped too
+_SKIP_CHUNK = 4000  # samples judged at once (bounded memory on long jobs)
+
+
+def _skip_out_of_tolerance(robot: Robot, q: np.ndarray, spray: np.ndarray, seg_of: np.ndarray, segments: list,
+                           leaned_iv: tuple, params: SprayParams, geo: tuple, reports: list
+                           ) -> tuple[np.ndarray, list]:
+    """Spray off wherever the verifier would judge the jet out of its tolerances (``skip_out_of_tolerance``).
+
+    Every spray-on sample is judged as ``planner.verify`` judges it, on the same surface (the
+    areas' own points and normals): standoff within 5 cm (less 1 mm of slack) on the
+    footprint's plane, angle within ``max_angle_deg`` plus the planned lean (less 0.05 deg).
+    A spray-on stretch shorter than ``_SKIP_MIN_ON`` left between two skipped ones is skipped
+    too (a valve does not open for a few samples). Each bay's report gains the skipped
+    stretches, and its unreachable area, lower bound and efficiency count them.
+    """
+    from dataclasses import replace
+
+    tree, P, Nrm, spacing, full = geo
+    idx = np.flatnonzero(spray)
+    if not len(idx):
+        return spray, reports
+    dt = params.dt
+    n = len(idx)
+    bad = np.zeros(n, bool)
+    hits = np.zeros((n, 3))
+
+    def judge(pos: np.ndarray) -> None:
+        for c0 in range(0, len(pos), _SKIP_CHUNK):
+            j = pos[c0:c0 + _SKIP_CHUNK]
+            k = idx[j]
+            T = np.array([robot.T_base_frame(q[i]) for i in k])
+            o, a = T[:, :3, 3], T[:, :3, 2]
+            err, ang, status = pose_geometry(o, a, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
+            lim_deg = np.full(len(k), params.max_angle_deg)
+            for t0, t1, deg in leaned_iv:
+                m = (k * dt >= t0 - 0.5 * dt) & (k * dt <= t1 + 0.5 * dt)
+                lim_deg[m] = np.maximum(lim_deg[m], params.max_angle_deg + deg)
+            judged = status == 0
+            err, ang = np.nan_to_num(err), np.nan_to_num(ang)
+            bad[j] = judged & ((err > 0.05 - 1e-3) | (ang > lim_deg - 0.05))
+            hits[j] = o + params.standoff * a
+
+    # every sample: judging every 3rd and then only those beside the near ones missed some on
+    # the real mine section's rubble (the verifier's hit point and footprint jump between neighbours)
+    judge(np.arange(n))
+    if not bad.any():
+        return spray, reports
+    out = spray.copy()
+    out[idx[bad]] = False
+    # short spray-on stretches between skipped ones go too
+    on = np.flatnonzero(out)
+    if len(on):
+        brk = np.flatnonzero(np.diff(on) > 1)
+        starts, ends = np.r_[on[0], on[brk + 1]], np.r_[on[brk], on[-1]] + 1
+        min_n = int(round(_SKIP_MIN_ON / dt))
+        for a0, a1 in zip(starts, ends, strict=True):
+            if a1 - a0 < min_n and (a0 > 0 and spray[a0 - 1]) and (a1 < len(spray) and spray[a1]):
+                out[a0:a1] = False
+    skipped = spray & ~out
+    sk = skipped[idx]
+    # per bay and kind of segment: the skipped stretches, their length along the surface
+    step = np.r_[0.0, np.linalg.norm(np.diff(hits, axis=0), axis=1)]
+    step[1:][np.diff(idx) > 1] = 0.0  # no length across a gap in the spray-on samples
+    step = np.minimum(step, params.max_speed * dt * 1.5)
+    by_bay: dict[int, list[dict]] = {}
+    kinds = np.array([getattr(segments[seg_of[i]], "kind", "pass") for i in idx])
+    aids = np.array([segments[seg_of[i]].area_id for i in idx])
+    for aid in np.unique(aids[sk]):
+        for kind in np.unique(kinds[sk & (aids == aid)]):
+            m = sk & (aids == aid) & (kinds == kind)
+            length = float(step[m].sum())
+            width = params.sigma_ref if kind == "embed" else params.spacing
+            by_bay.setdefault(int(aid), []).append({
+                "kind": str(kind), "samples": int(m.sum()), "area_m2": round(length * width, 4),
+                "x_range": [round(float(hits[m, 0].min()), 3), round(float(hits[m, 0].max()), 3)],
+                "z_range": [round(float(hits[m, 2].min()), 3), round(float(hits[m, 2].max()), 3)]})
+    new = []
+    for r in reports:
+        parts = by_bay.get(r.area_id)
+        if not parts:
+            new.append(r)
+            continue
+        # lines and turnarounds tile the bay once per layer; embed passes are extra (as for unreachable)
+        lost = sum(p["area_m2"] for p in parts if p["kind"] != "embed") / params.layers
+        lost_all = min(r.unreachable_m2 + lost, r.area_m2)
+        lb = params.lower_bound_s(r.area_m2 - lost_all)
+        new.append(replace(r, out_of_tolerance=tuple(parts), unreachable_m2=round(lost_all, 4),
+                           lower_bound_s=round(lb, 3), efficiency=round(lb / r.time_s, 4) if r.time_s > 0 else 0.0))
+    return out, new

@@ -627,3 +627,38 @@ def test_clearance_skips_only_points_farther_than_its_cap(boom):
         assert one.cap == pytest.approx(0.56)  # 0.4 and the largest shape radius, 0.16
         assert one._near(noz[None])[0]
         assert one.tree.query(noz)[0] < one.cap
+
+
+def test_skip_out_of_tolerance_turns_the_spray_off_over_a_rock_boss_and_the_plan_verifies(boom, bay, planned):
+    """A 15 cm rock boss on a wall: the samples over its edge would leave the standoff band."""
+    from dataclasses import replace
+
+    from scipy.spatial import cKDTree
+
+    from planner.plan import _leaned_intervals, _skip_out_of_tolerance
+    from planner.verify import surface_stats
+
+    P = bay.points.copy()
+    boss = (P[:, 1] > 0) & (P[:, 2] > 1.0) & (P[:, 2] < 2.0) & (P[:, 0] > 10.35) & (P[:, 0] < 10.65)
+    P[boss] += 0.15 * bay.normals[boss]
+    rough = replace(bay, points=P)
+    res = plan_areas([rough], boom, SprayParams(skip_out_of_tolerance=True))
+    rep = verify(res.trajectory, boom, rough.points, rough.normals)  # every sample
+    assert rep.ok, rep.summary()
+    b = res.bays[0]
+    assert b.out_of_tolerance, "the boss's edge is out of the standoff band (measured: 12 of every 3rd sample)"
+    for part in b.out_of_tolerance:  # all of it at the boss
+        assert 10.25 < part["x_range"][0] <= part["x_range"][1] < 10.75
+        assert 0.8 < part["z_range"][0] <= part["z_range"][1] < 2.2
+    assert 0 < b.unreachable_m2 < 0.2
+    assert b.lower_bound_s == pytest.approx(SprayParams().lower_bound_s(b.area_m2 - b.unreachable_m2), abs=1e-2)
+    # on the smooth bay nothing is turned off
+    tr = planned.trajectory
+    tree = cKDTree(bay.points)
+    geo = (tree, bay.points, bay.normals, *surface_stats(tree, bay.points, 0.15))
+    seg_of = np.clip(np.searchsorted(np.cumsum([s.duration for s in planned.segments]), tr.time_from_start,
+                                     side="right"), 0, len(planned.segments) - 1)
+    spray, reports = _skip_out_of_tolerance(boom, tr.positions, tr.spray_on, seg_of, list(planned.segments),
+                                            _leaned_intervals(planned.segments), SprayParams(), geo,
+                                            list(planned.bays))
+    assert np.array_equal(spray, tr.spray_on) and reports == list(planned.bays)

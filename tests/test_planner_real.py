@@ -62,6 +62,16 @@ def test_mine_section_with_two_arch_planes(boom):
     lost = bay.unreachable_m2
     assert lost < 0.15 * bay.area_m2  # nearly all of the real roadway section is sprayed
     assert 12.0 < bay.area_m2 < 20.0  # 1 m of a ~5.3 x 5.5 m roadway's walls and roof
+    # With skip_out_of_tolerance the spray is off where the jet would leave the tolerances:
+    # the trajectory verifies on every sample, and what is left unsprayed is reported (measured:
+    # 1.27 of 12.75 m^2 unreachable with 1403 samples off, 0.69 without).
+    res2 = plan_areas([area], boom, SprayParams(standoff=1.2, skip_out_of_tolerance=True), keep_off_points=P)
+    rep2 = verify(res2.trajectory, boom, area.points, area.normals, standoff=1.2)
+    assert rep2.ok, rep2.summary()
+    b2 = res2.bays[0]
+    assert b2.out_of_tolerance and all(p["z_range"][0] < 1.5 for p in b2.out_of_tolerance)  # the rubble feet
+    assert lost < b2.unreachable_m2 < 0.15 * b2.area_m2
+    assert b2.lower_bound_s < bay.lower_bound_s
 
 
 def test_robetarme_panel_with_the_robetarme_arm(robetarme):

@@ -24,6 +24,7 @@ SPRAY_FLAGS = {  # flag -> SprayParams key
 }
 SPRAY_SWITCHES = {  # flag -> SprayParams key of an on/off switch
     "--spray-turnarounds": "spray_turnarounds", "--embed-arches": "embed_arches",
+    "--skip-out-of-tolerance": "skip_out_of_tolerance",
 }
 
 
@@ -47,7 +48,11 @@ def add_spray_args(p: argparse.ArgumentParser) -> None:
     for flag, key in SPRAY_FLAGS.items():
         g.add_argument(flag, dest=key, type=float, default=None, help=helps[key])
     switch_helps = {"spray_turnarounds": "spray through the turnarounds above the arches (on)",
-                    "embed_arches": "begin the first layer with passes along each arch edge (on)"}
+                    "embed_arches": "begin the first layer with passes along each arch edge (on)",
+                    "skip_out_of_tolerance": "turn the spray off wherever the jet would leave the standoff band or "
+                                             "the angle limit on the surface itself (rough rock, rubble); those "
+                                             "parts are reported unsprayed and the trajectory verifies (off: "
+                                             "spray them from the smoothed surface)"}
     for flag, key in SPRAY_SWITCHES.items():
         g.add_argument(flag, dest=key, action=argparse.BooleanOptionalAction, default=None,
                        help=switch_helps[key])
@@ -209,6 +214,12 @@ def run(args: argparse.Namespace) -> int:
         un = b.unreachable_m2
         print(f"{b.area_id:>4}{b.area_m2:>9.2f}{b.lower_bound_s:>9.1f}{b.time_s:>9.1f}{b.efficiency:>7.3f}"
               f"{b.passes:>8}  {un:.2f} m2 {b.suggestion}")
+        if b.out_of_tolerance:
+            n = sum(p["samples"] for p in b.out_of_tolerance)
+            z0 = min(p["z_range"][0] for p in b.out_of_tolerance)
+            z1 = max(p["z_range"][1] for p in b.out_of_tolerance)
+            print(f"      bay {b.area_id}: spray off on {n} samples at z {z0:.1f}-{z1:.1f} m where the jet would leave "
+                  "the standoff band or the angle limit (--skip-out-of-tolerance); counted unreachable")
         if b.unobserved_m2 > 0.05:
             z0, z1 = b.unobserved_z
             print(f"      bay {b.area_id}: {b.unobserved_m2:.2f} m2 at z {z0:.1f}-{z1:.1f} m planned on no scan data "
