@@ -10,7 +10,7 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
-    from sprayplan.commands.plan import SPRAY_FLAGS
+    from sprayplan.commands.plan import SPRAY_FLAGS, SPRAY_SWITCHES
 
     p = sub.add_parser(
         "demo", help="the main job on a synthetic scene: simulate, perceive, plan, coverage, report",
@@ -24,15 +24,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("spray parameters (override the scene's spray: block)")
     for flag, key in SPRAY_FLAGS.items():
         g.add_argument(flag, dest=key, type=float, default=None)
+    for flag, key in SPRAY_SWITCHES.items():
+        g.add_argument(flag, dest=key, action=argparse.BooleanOptionalAction, default=None)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit code."""
-    from sprayplan.commands.plan import SPRAY_FLAGS
+    from sprayplan.commands.plan import SPRAY_FLAGS, SPRAY_SWITCHES
     from sprayplan.pipeline import run_demo
 
-    overrides = {k: getattr(args, k) for k in SPRAY_FLAGS.values() if getattr(args, k, None) is not None}
+    overrides = {k: getattr(args, k) for k in [*SPRAY_FLAGS.values(), *SPRAY_SWITCHES.values()]
+                 if getattr(args, k, None) is not None}
     m = run_demo(args.scene, args.out, overrides=overrides)
     cov = m["coverage"]
     after = cov.get("after_touch_up", cov)
