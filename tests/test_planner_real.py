@@ -74,6 +74,35 @@ def test_mine_section_with_two_arch_planes(boom):
     assert b2.lower_bound_s < bay.lower_bound_s
 
 
+def test_mine_section_from_the_command_line_verifies_with_out_of_tolerance_parts_skipped(tmp_path):
+    """The user's path: the section as a PLY in base_link, two arch planes, `sprayplan plan --surface`."""
+    import json
+    import subprocess
+    import sys
+
+    import open3d as o3d
+
+    from tests.conftest import REPO
+
+    P, N, (a, b) = mine_section()
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(P))
+    pc.normals = o3d.utility.Vector3dVector(N)
+    ply = tmp_path / "mine_section.ply"
+    o3d.io.write_point_cloud(str(ply), pc)
+    out = tmp_path / "traj.json"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "plan", "--surface", str(ply), "--arches",
+                        f"{a + 0.5},{b - 0.5}", "--standoff", "1.2", "--skip-out-of-tolerance", "--out", str(out)],
+                       capture_output=True, text=True, cwd=REPO)
+    # measured: 2527 samples turned off, 1.21 of 12.75 m^2 unreachable; without the switch the
+    # verifier fails (1049 of 12906 checked samples off the band) and the command exits 1
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "OK:" in r.stdout and "spray off on" in r.stdout
+    report = json.loads((tmp_path / "traj_report.json").read_text())
+    assert report["verify"]["ok"] and report["spray"]["skip_out_of_tolerance"] is True
+    bay = report["bays"][0]
+    assert bay["out_of_tolerance"] and bay["unreachable_m2"] < 0.15 * bay["area_m2"]
+
+
 def test_robetarme_panel_with_the_robetarme_arm(robetarme):
     from sprayplan.commands.plan import load_surface
 
