@@ -159,11 +159,13 @@ def raster_passes(area_id: int, surf: ProfileSurface, arch_x: tuple[float, float
         lx0, lx1 = (x0 + e0, x1 - e1) if layer == 0 else (x0, x1)
         nx = max(int(np.ceil((lx1 - lx0) / step)), 1) + 1
         xs = np.linspace(lx0, lx1, nx)
-        for side in combs[layer]:
-            for s in side:
-                P, N = surf.sample(xs, np.full(nx, s), radius, 2 * params.sigma_ref)
-                P, N = _smooth(P, N, step, params.smoothing)
-                p = SprayPass(area_id, "line", layer, P, N, speed, float(s))
-                out.append(p if forward else p.reversed())
-                forward = not forward
+        # every line of the layer in one call (a sample depends only on its own (x, s))
+        s_all = np.array([s for side in combs[layer] for s in side], float)
+        P_all, N_all = surf.sample(np.tile(xs, len(s_all)), np.repeat(s_all, nx), radius, 2 * params.sigma_ref)
+        P_all, N_all = P_all.reshape(len(s_all), nx, 3), N_all.reshape(len(s_all), nx, 3)
+        for k, s in enumerate(s_all):
+            P, N = _smooth(P_all[k], N_all[k], step, params.smoothing)
+            p = SprayPass(area_id, "line", layer, P, N, speed, float(s))
+            out.append(p if forward else p.reversed())
+            forward = not forward
     return out
