@@ -200,15 +200,22 @@ def build_report(run_dir: str | Path) -> str:
     for b in plan.get("bays", []):
         leaned = b.get("leaned", [])
         unseen = b.get("unobserved_z") or []
+        oot = b.get("out_of_tolerance") or []
+        oot_txt = "-"
+        if oot:
+            z0, z1 = min(e["z_range"][0] for e in oot), max(e["z_range"][1] for e in oot)
+            oot_txt = (f"{sum(e['samples'] for e in oot)} samples, {sum(e['area_m2'] for e in oot):.2f} m2 of passes "
+                       f"(z {z0:.1f}-{z1:.1f} m)")
         rrows.append([b["area_id"], f"{b.get('unreachable_m2', 0):.2f}", len(b.get("unreachable", [])),
                       f"{b.get('max_angle_deg', 0):.1f}",
                       f"{sum(e['area_m2'] for e in leaned):.2f} m2 in {len(leaned)} passes" if leaned else "-",
                       f"{b.get('unobserved_m2', 0):.2f}"
                       + (f" (z {unseen[0]:.1f}-{unseen[1]:.1f} m)" if unseen else ""),
-                      b.get("suggestion", "") or "-"])
+                      oot_txt, b.get("suggestion", "") or "-"])
     parts.append("<h2>Reachability</h2>" + _rig_move_line(metrics.get("rig_move"))
                  + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
-                                  "leaned beyond the angle limit", "planned on no scan data m2", "suggestion"]))
+                                  "leaned beyond the angle limit", "planned on no scan data m2",
+                                  "spray off out of tolerance", "suggestion"]))
     rescan = metrics.get("perception", {}).get("rescan")
     if rescan:
         srows = [[v["area_id"], f"{v['area_m2']:.2f}", ", ".join(f"{c:.2f}" for c in v["centre"]),

@@ -206,6 +206,24 @@ def test_report_loads_in_headless_chromium(run_dir, tmp_path):
     assert img.std() > 20  # plots drawn, not a blank page
 
 
+def test_report_lists_what_the_planner_left_out_of_tolerance(run_dir, tmp_path):
+    """`sprayplan report DIR` on a run whose plan turned the spray off on rough rock."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("capture"))
+    m = json.loads((run / "metrics.json").read_text())
+    assert all(not b.get("out_of_tolerance") for b in m["plan"]["bays"])  # the default demo: option off
+    m["plan"]["bays"][0]["out_of_tolerance"] = [{"kind": "line", "samples": 185, "area_m2": 0.1851,
+                                                 "x_range": [9.1, 9.9], "z_range": [0.2, 1.3]}]
+    (run / "metrics.json").write_text(json.dumps(m))
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "report", str(run)], cwd=REPO, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    page = (run / "report.html").read_text()
+    assert "spray off out of tolerance" in page and "185 samples, 0.19 m2 of passes (z 0.2-1.3 m)" in page
+
+
 def _demo_of(name: str, out):
     """``sprayplan demo`` on the example scene ``name`` into ``out``; returns ``out``."""
     scene = REPO / f"sim/scenes/{name}.yaml"
