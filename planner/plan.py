@@ -888,7 +888,7 @@ def _skip_out_of_tolerance(robot: Robot, q: np.ndarray, spray: np.ndarray, seg_o
     footprint's plane, angle within ``max_angle_deg`` plus the planned lean (less 0.05 deg).
     A spray-on stretch shorter than ``_SKIP_MIN_ON`` left between two skipped ones is skipped
     too (a valve does not open for a few samples). Each bay's report gains the skipped
-    stretches, and its unreachable area, lower bound and efficiency count them.
+    stretches, and its unreachable area, lower bound, spray time and efficiency count them.
     """
     from dataclasses import replace
 
@@ -961,6 +961,8 @@ def _skip_out_of_tolerance(robot: Robot, q: np.ndarray, spray: np.ndarray, seg_o
         lost = sum(p["area_m2"] for p in parts if p["kind"] != "embed") / params.layers
         lost_all = min(r.unreachable_m2 + lost, r.area_m2)
         lb = params.lower_bound_s(r.area_m2 - lost_all)
+        off_s = sum(p["samples"] for p in parts) * dt
         new.append(replace(r, out_of_tolerance=tuple(parts), unreachable_m2=round(lost_all, 4),
-                           lower_bound_s=round(lb, 3), efficiency=round(lb / r.time_s, 4) if r.time_s > 0 else 0.0))
+                           spray_time_s=round(max(r.spray_time_s - off_s, 0.0), 3), lower_bound_s=round(lb, 3),
+                           efficiency=round(lb / r.time_s, 4) if r.time_s > 0 else 0.0))
     return out, new

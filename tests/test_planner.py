@@ -652,6 +652,9 @@ def test_skip_out_of_tolerance_turns_the_spray_off_over_a_rock_boss_and_the_plan
         assert 0.8 < part["z_range"][0] <= part["z_range"][1] < 2.2
     assert 0 < b.unreachable_m2 < 0.2
     assert b.lower_bound_s == pytest.approx(SprayParams().lower_bound_s(b.area_m2 - b.unreachable_m2), abs=1e-2)
+    # the spray time left on (segment times against whole samples: within a sample per segment)
+    on_s = np.count_nonzero(res.trajectory.spray_on) * res.trajectory.dt
+    assert abs(b.spray_time_s - on_s) < 0.005 * on_s
     # on the smooth bay nothing is turned off
     tr = planned.trajectory
     tree = cKDTree(bay.points)
