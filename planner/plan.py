@@ -193,6 +193,9 @@ def _nozzle_targets(sp: SprayPass, standoff: float, tilt: float, mount: np.ndarr
     return sp.surface + standoff * u, -u
 
 
+_PROBE_STEP = 4  # samples to step ahead after one that no IK start reaches, outside a run
+
+
 def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarray | None,
                 max_jump: float) -> list[tuple[int, int, np.ndarray]]:
     """Reachable runs of a pass: (start, end exclusive, Q). Tries the fast path first."""
@@ -210,23 +213,52 @@ def _solve_pass(ik: NozzleIK, O_noz: np.ndarray, A: np.ndarray, q_prev: np.ndarr
     cur: list[np.ndarray] = []
     start = 0
     q = q_prev
-    for i in range(len(O_noz)):
+    n = len(O_noz)
+    i = 0
+    failed = -1  # the last sample no start reached, outside a run
+    while i < n:
         try:
             res = ik.solve(O_noz[i], A[i], q0=q, restarts=0 if cur else 6,
                            pick="first" if cur else "margin")
             ok = not cur or np.max(np.abs(res.q - cur[-1])) <= max_jump
         except Unreachable:
             ok = False
+        if ok and not cur and i - failed > 1 and failed >= 0:
+            # found by probing ahead: the samples back to the last failed one, warm-started
+            # from here (the boom's IK has one solution per branch: the same joints)
+            back = [res.q]
+            for b in range(i - 1, failed, -1):
+                try:
+                    rb = ik.solve(O_noz[b], A[b], q0=back[-1], restarts=0, pick="first")
+                except Unreachable:
+                    break
+                if np.max(np.abs(rb.q - back[-1])) > max_jump:
+                    break
+                back.append(rb.q)
+            start = i - len(back) + 1
+            cur = back[::-1]
+            q = res.q
+            i += 1
+            continue
         if ok:
             if not cur:
                 start = i
             cur.append(res.q)
             q = res.q
-        elif cur:
+            i += 1
+            continue
+        if cur:
             runs.append((start, i, np.array(cur)))
             cur = []
+            i += 1
+            continue
+        # outside a run and no start reaches sample i: probe _PROBE_STEP samples ahead (a foot
+        # out of reach is many samples long; every sample tried from every start cost a
+        # sixth of a bay's planning)
+        failed = i
+        i += 1 if i + 1 >= n else min(_PROBE_STEP, n - 1 - i)
     if cur:
-        runs.append((start, len(O_noz), np.array(cur)))
+        runs.append((start, n, np.array(cur)))
     return [r for r in runs if r[1] - r[0] >= 5]
 
 

@@ -665,3 +665,27 @@ def test_skip_out_of_tolerance_turns_the_spray_off_over_a_rock_boss_and_the_plan
                                             _leaned_intervals(planned.segments), SprayParams(), geo,
                                             list(planned.bays))
     assert np.array_equal(spray, tr.spray_on) and reports == list(planned.bays)
+
+
+def test_a_pass_with_a_stretch_out_of_reach_keeps_both_runs_to_the_sample(boom, bay):
+    """Probing ahead over samples no IK start reaches finds the next run from its first sample."""
+    from kinematics import NozzleIK
+    from planner.plan import _nozzle_targets, _solve_pass
+
+    params = SprayParams()
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    line = [p for p in raster_passes(0, surf, (10.075, 10.925), params) if p.kind == "line"][60]  # a crown line
+    O, A = _nozzle_targets(line, params.standoff, 0.0, np.zeros(3))
+    n = len(O)
+    a, b = 13, 27  # 14 samples (28 cm) out of reach: 30 m up
+    O = O.copy()
+    O[a:b, 2] += 30.0
+    ik = NozzleIK(boom, position_tol=1e-6, axis_tol=1e-6, limit_margin=0.015)
+    runs = _solve_pass(ik, O, A, None, 0.05)
+    assert [(r[0], r[1]) for r in runs] == [(0, a), (b, n)]
+    for s0, s1, Q in runs:  # every sample of each run solved, continuous
+        assert len(Q) == s1 - s0
+        assert np.max(np.abs(np.diff(Q, axis=0))) <= 0.05
+        for k in (0, len(Q) - 1):
+            T = boom.T_base_frame(Q[k])
+            assert np.linalg.norm(T[:3, 3] - O[s0 + k]) < 1e-5
