@@ -27,7 +27,7 @@ from planner.raster import SprayPass, raster_passes
 from planner.surface import ProfileSurface, fit_surface
 from planner.timing import PassSegment, Segment, pass_segment, ruckig_move, sample_segments
 from planner.trajectory import JointTrajectory
-from planner.verify import pose_geometry, surface_stats
+from planner.verify import planned_lean, pose_geometry, surface_stats
 
 __all__ = ["BayReport", "PlanResult", "area_from_surface", "plan_areas"]
 
@@ -932,26 +932,18 @@ def _skip_out_of_tolerance(robot: Robot, q: np.ndarray, spray: np.ndarray, seg_o
     n = len(idx)
     bad = np.zeros(n, bool)
     hits = np.zeros((n, 3))
-
-    def judge(pos: np.ndarray) -> None:
-        for c0 in range(0, len(pos), _SKIP_CHUNK):
-            j = pos[c0:c0 + _SKIP_CHUNK]
-            k = idx[j]
-            T = np.array([robot.T_base_frame(q[i]) for i in k])
-            o, a = T[:, :3, 3], T[:, :3, 2]
-            err, ang, status = pose_geometry(o, a, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
-            lim_deg = np.full(len(k), params.max_angle_deg)
-            for t0, t1, deg in leaned_iv:
-                m = (k * dt >= t0 - 0.5 * dt) & (k * dt <= t1 + 0.5 * dt)
-                lim_deg[m] = np.maximum(lim_deg[m], params.max_angle_deg + deg)
-            judged = status == 0
-            err, ang = np.nan_to_num(err), np.nan_to_num(ang)
-            bad[j] = judged & ((err > 0.05 - 1e-3) | (ang > lim_deg - 0.05))
-            hits[j] = o + params.standoff * a
-
-    # every sample: judging every 3rd and then only those beside the near ones missed some on
-    # the real mine section's rubble (the verifier's hit point and footprint jump between neighbours)
-    judge(np.arange(n))
+    # Every sample, as the verifier judges it (judging every 3rd, then only those beside the
+    # near ones, missed some on the real mine section's rubble: the verifier's hit point and
+    # footprint jump between neighbours).
+    for c0 in range(0, n, _SKIP_CHUNK):
+        k = idx[c0:c0 + _SKIP_CHUNK]
+        T = np.array([robot.T_base_frame(q[i]) for i in k])
+        o, a = T[:, :3, 3], T[:, :3, 2]
+        err, ang, status = pose_geometry(o, a, tree, P, Nrm, params.standoff, params.sigma_ref, spacing, full)
+        lim_deg = params.max_angle_deg + planned_lean(leaned_iv, dt, k)
+        err, ang = np.nan_to_num(err), np.nan_to_num(ang)
+        bad[c0:c0 + len(k)] = (status == 0) & ((err > 0.05 - 1e-3) | (ang > lim_deg - 0.05))
+        hits[c0:c0 + len(k)] = o + params.standoff * a
     if not bad.any():
         return spray, reports
     out = spray.copy()

@@ -8,6 +8,7 @@ spray axis and angle to the surface normal), and the distance of nozzle and boom
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -151,7 +152,7 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
             no_hit += miss
             off_edge += edge
         so_err_a, ang_a = np.concatenate(so_err_l), np.concatenate(ang_l)
-        lean = _planned_lean(traj, np.concatenate(judged_l))
+        lean = planned_lean(traj.leaned, traj.dt, np.concatenate(judged_l))
         worst["standoff"] = float(so_err_a.max()) if len(so_err_a) else 0.0
         viol["standoff"] = int(np.count_nonzero(so_err_a > standoff_tol))
         plain = lean == 0
@@ -172,12 +173,12 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
     return VerifyReport(ok, len(q), checked, viol, worst, off_edge, leaned_n)
 
 
-def _planned_lean(traj: JointTrajectory, idx: np.ndarray) -> np.ndarray:
-    """The planned lean [deg] at samples ``idx`` (0 outside the trajectory's ``leaned`` intervals)."""
+def planned_lean(leaned: Sequence[tuple[float, float, float]], dt: float, idx: np.ndarray) -> np.ndarray:
+    """The planned lean [deg] at samples ``idx`` (0 outside the ``leaned`` (start, end, deg) intervals)."""
     lean = np.zeros(len(idx))
-    t = idx * traj.dt
-    for a, b, deg in traj.leaned:
-        m = (t >= a - 0.5 * traj.dt) & (t <= b + 0.5 * traj.dt)
+    t = np.asarray(idx) * dt
+    for a, b, deg in leaned:
+        m = (t >= a - 0.5 * dt) & (t <= b + 0.5 * dt)
         lean[m] = np.maximum(lean[m], deg)
     return lean
 
