@@ -111,6 +111,10 @@ class SprayParams:
                 raise BadInput(f"spray.{k}", f"must be a number >= 0, got {v!r}")
         if not (isinstance(self.max_lean_deg, (int, float)) and 0 <= self.max_lean_deg < 80):
             raise BadInput("spray.max_lean_deg", f"must be in [0, 80), got {self.max_lean_deg!r}")
+        for k in ("spray_turnarounds", "embed_arches", "skip_out_of_tolerance"):
+            v = getattr(self, k)
+            if not isinstance(v, bool):
+                raise BadInput(f"spray.{k}", f"must be true or false, got {v!r}")
         if self.min_speed > self.max_speed:
             raise BadInput("spray.min_speed", "must be <= max_speed")
 

@@ -216,6 +216,8 @@ def test_params_reject_unknown_and_bad_values():
         SprayParams(dt=0.05)
     with pytest.raises(BadInput, match="rebound"):
         SprayParams(rebound=1.2)
+    with pytest.raises(BadInput, match="skip_out_of_tolerance"):  # a YAML "yes" read as a string
+        SprayParams.from_dict({"skip_out_of_tolerance": "yes"})
     assert SprayParams(target_thickness=0.05).layers == 1
     assert SprayParams(target_thickness=0.15).layers == 3
 
