@@ -293,6 +293,72 @@ def _move_clear(move: Segment, clearance: Clearance, keep_off: float) -> bool:
     return bool(np.all(c >= keep_off))
 
 
+def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: np.ndarray | None,
+            clearance: Clearance, keep_off: float, area_id: int, kind: str) -> list[Segment] | None:
+    """The quickest move from ``state`` to ``target`` through a rest pose that keeps off the surface.
+
+    Called where the direct time-optimal move does not. Tried, each chained state to state
+    (from speed, braking to rest first where the first leg would swing into the rock): braking
+    and then the direct move; and through a rest pose, either the two ends' joint midpoint or
+    one of the two ends, with the telescope pulled in (0, 0.5, 1 or 2 m short of the shorter of
+    the two ends), or the rest pose in the middle of the section (``safe``). Before the
+    fourteenth session only that last one was tried, which makes a long swing to the section's
+    centre and back (dusty demo: 4 s more per move around the duct's keep-off; measured in
+    docs/planner.md). Returns None when none is clear.
+    """
+    zero = np.zeros(len(lim.names))
+    q0, q1 = np.asarray(state[0], float), np.asarray(target[0], float)
+    pad = 0.015 * (lim.upper - lim.lower)
+    lo, hi = lim.lower + pad, lim.upper - pad
+    tele = np.asarray(prismatic, bool)
+
+    def pulled(base: np.ndarray, pull: float) -> np.ndarray:
+        v = base.copy()
+        v[tele] = np.minimum(q0[tele], q1[tele]) - pull
+        return np.clip(v, lo, hi)
+
+    routes: list[list[np.ndarray]] = []
+    for base in (0.5 * (q0 + q1), q0, q1):
+        for pull in (0.0, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0):
+            routes.append([pulled(base, pull)])
+    for pull in (0.3, 0.5, 1.0, 2.0):  # pull in, swing, push out: around an obstacle between the ends
+        routes.append([pulled(q0, pull), pulled(q1, pull)])
+    if safe is not None:
+        routes.append([np.asarray(safe, float)])
+    moving = bool(np.any(state[1]) or np.any(state[2]))
+    rest = (q0, zero, zero)
+    options: list[list[Segment]] = []
+
+    def clear(ms: list[Segment]) -> bool:
+        return all(_move_clear(m, clearance, keep_off) for m in ms)
+
+    if moving:
+        try:
+            brake = [ruckig_move(lim, state, rest, area_id, kind), ruckig_move(lim, rest, target, area_id, kind)]
+            if clear(brake):
+                options.append(brake)
+        except SprayplanError:
+            pass
+    best = min((sum(m.duration for m in o) for o in options), default=math.inf)
+    for route in routes:
+        vias = [(v, zero, zero) for v in route]
+        try:
+            rest_legs = [ruckig_move(lim, u, w, area_id, kind) for u, w in
+                         zip(vias, [*vias[1:], target], strict=True)]
+            if sum(m.duration for m in rest_legs) >= best or not clear(rest_legs):
+                continue
+            first = [ruckig_move(lim, state, vias[0], area_id, kind)]
+            if not clear(first) and moving:
+                first = [ruckig_move(lim, state, rest, area_id, kind), ruckig_move(lim, rest, vias[0], area_id, kind)]
+        except SprayplanError:
+            continue
+        total = sum(m.duration for m in [*first, *rest_legs])
+        if total < best and clear(first):
+            options.append([*first, *rest_legs])
+            best = total
+    return min(options, key=lambda o: sum(m.duration for m in o)) if options else None
+
+
 def _brake_room(seg: PassSegment, lim, clearance: Clearance, keep_off: float) -> tuple[PassSegment, float]:
     """``seg`` shortened at its end until the boom can brake from it clear of the surface.
 
@@ -783,22 +849,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 try:
                     if turn is None:
                         moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
-                    if turn is None and not _move_clear(moves[0], clearance, params.keep_off) and safe is None \
-                            and np.any(state[1]):
-                        # from speed, a time-optimal move may swing into the rock: brake first
-                        rest = (state[0], zero, zero)
-                        moves = [ruckig_move(lim, state, rest, aid, kind), ruckig_move(lim, rest, seg.start_state(),
-                                                                                      aid, kind)]
-                    if turn is None and not _move_clear(moves[-1], clearance, params.keep_off) and safe is not None:
-                        # Through a rest pose in the middle of the section, chained state to state.
-                        via = (safe, zero, zero)
-                        moves = [ruckig_move(lim, state, via, aid, kind),
-                                 ruckig_move(lim, via, seg.start_state(), aid, kind)]
-                        if not _move_clear(moves[0], clearance, params.keep_off) and np.any(state[1]):
-                            # from speed, a time-optimal move may swing into the rock: brake first
-                            rest = (state[0], zero, zero)
-                            moves = [ruckig_move(lim, state, rest, aid, kind), ruckig_move(lim, rest, via, aid, kind),
-                                     moves[1]]
+                        if not _move_clear(moves[0], clearance, params.keep_off):
+                            moves = _detour(lim, robot.prismatic, state, seg.start_state(), safe, clearance,
+                                            params.keep_off, aid, kind) or moves
                     if not all(_move_clear(m, clearance, params.keep_off) for m in moves):
                         raise SprayplanError("no move to this pass keeps the boom off the surface")
                 except SprayplanError as e:  # the move would cross a limit or the surface: skip the run

@@ -542,18 +542,73 @@ def test_a_pass_is_cut_where_its_footprint_would_break_the_tolerances():
     assert kept[x < -0.15].all() and kept[x > 1.15].all()  # a footprint (30 cm) or more beside it
 
 
-def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_where_it_missed(boom, bay):
-    """A duct under the left crown (keep-off points, 0.55 m radius) cuts the embed passes on that
-    side above 5.8 m: a third of each is lost. The first layer's lines run on to the arches only
-    where the embed passes missed; below, where they sprayed, the lines keep leaving the strip to
-    them. (Before, an embed pass that lost over a fifth sent every line of its side full length:
-    the strip got both; the dusty demo's wall beside the duct read 43 % over +10 %.)"""
+@pytest.fixture(scope="module")
+def duct_plan(boom, bay):
+    """The bay planned with a duct under the left crown (keep-off points, 0.55 m radius), and
+    every detour the planner looked for: (its arguments, the moves it returned)."""
+    import planner.plan as plan_mod
+
     xs, ang = np.arange(9.0, 12.0, 0.03), np.arange(0.0, 2 * np.pi, 0.03 / 0.55)
     X, A = np.meshgrid(xs, ang)
     c = 4.5 - 0.4 - 0.55  # design-line radius less the gap and the duct's radius, 45 deg up on the left
     duct = np.c_[X.ravel(), c * np.sqrt(0.5) + 0.55 * np.cos(A.ravel()), 3.5 + c * np.sqrt(0.5)
                  + 0.55 * np.sin(A.ravel())]
-    plan = plan_areas([bay], boom, SprayParams(), keep_off_points=np.r_[bay.points, duct])
+    detour, cases = plan_mod._detour, []
+
+    def recorded(*args):
+        out = detour(*args)
+        cases.append((args, out))
+        return out
+
+    plan_mod._detour = recorded
+    try:
+        plan = plan_areas([bay], boom, SprayParams(), keep_off_points=np.r_[bay.points, duct])
+    finally:
+        plan_mod._detour = detour
+    return plan, cases
+
+
+def test_moves_around_an_obstacle_take_the_quickest_clear_detour(duct_plan):
+    """Where the direct move between two runs would pass within the keep-off distance (here of
+    the duct), the planner takes the quickest clear route through rest poses with the telescope
+    pulled in; until the fourteenth session it always went through one rest pose in the middle
+    of the section (the dusty demo: 4-6 s per such move instead of 1.2 s direct)."""
+    from planner.plan import _move_clear
+    from planner.timing import ruckig_move
+
+    plan, cases = duct_plan
+    assert cases
+    zero = np.zeros(5)
+    gains = []
+    for (lim, _pris, state, target, safe, clearance, keep_off, aid, kind), moves in cases:
+        if moves is None:
+            continue
+        assert all(_move_clear(m, clearance, keep_off) for m in moves)
+        np.testing.assert_allclose(moves[0].evaluate(np.array([0.0]))[0][0], state[0], atol=1e-6)
+        np.testing.assert_allclose(moves[-1].evaluate(np.array([moves[-1].duration]))[0][0], target[0], atol=1e-6)
+        # the old route: through the section's middle, braking first where its first leg swings in
+        via = (safe, zero, zero)
+        old = [ruckig_move(lim, state, via, aid, kind), ruckig_move(lim, via, target, aid, kind)]
+        if not _move_clear(old[0], clearance, keep_off):
+            rest = (state[0], zero, zero)
+            old = [ruckig_move(lim, state, rest, aid, kind), ruckig_move(lim, rest, via, aid, kind), old[1]]
+        if all(_move_clear(m, clearance, keep_off) for m in old):
+            new_t, old_t = sum(m.duration for m in moves), sum(m.duration for m in old)
+            assert new_t <= old_t + 1e-9
+            gains.append(old_t - new_t)
+        else:
+            gains.append(math.inf)  # the old route would have skipped the run
+    assert gains and max(gains) > 1.0
+
+
+def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_where_it_missed(boom, bay, duct_plan):
+    """A duct under the left crown (keep-off points, 0.55 m radius) cuts the embed passes on that
+    side above 5.8 m: over a fifth of each is lost (a third until the fourteenth session, when the
+    planner found detours around the duct to the passes' ends above it). The first layer's lines run on to the arches only
+    where the embed passes missed; below, where they sprayed, the lines keep leaving the strip to
+    them. (Before, an embed pass that lost over a fifth sent every line of its side full length:
+    the strip got both; the dusty demo's wall beside the duct read 43 % over +10 %.)"""
+    plan = duct_plan[0]
 
     def aims(seg):
         T = np.array([boom.T_base_frame(q) for q in seg.waypoints])
@@ -564,7 +619,7 @@ def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_whe
     left_embeds = [h for s, h in first if s.kind == "embed" and h[:, 1].mean() > 0 and h[:, 2].min() < 1.0]
     assert len(left_embeds) == 2 and all(5.0 < h[:, 2].max() < 6.5 for h in left_embeds)  # cut at the duct
     lost = [u for u in plan.bays[0].unreachable if u["kind"] == "embed" and u["z_range"][1] > 7.0]
-    assert lost and all(u["area_m2"] > 0.5 for u in lost)  # more than a fifth of each pass
+    assert lost and all(u["area_m2"] > 0.3 for u in lost)  # more than a fifth of each pass (1.6 m^2)
     wall = [h for s, h in first if s.kind == "line" and h[:, 1].mean() > 0 and 0.5 < h[:, 2].mean() < 5.0]
     assert len(wall) >= 10 and all(np.ptp(h[:, 0]) < 0.8 * span for h in wall)
     # what lies behind the duct no rig move reaches: the nozzle or boom would be in the duct
