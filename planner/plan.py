@@ -299,12 +299,12 @@ def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: n
 
     Called where the direct time-optimal move does not. Tried, each chained state to state
     (from speed, braking to rest first where the first leg would swing into the rock): braking
-    and then the direct move; and through a rest pose, either the two ends' joint midpoint or
-    one of the two ends, with the telescope pulled in (0, 0.5, 1 or 2 m short of the shorter of
-    the two ends), or the rest pose in the middle of the section (``safe``). Before the
-    fourteenth session only that last one was tried, which makes a long swing to the section's
-    centre and back (dusty demo: 4 s more per move around the duct's keep-off; measured in
-    docs/planner.md). Returns None when none is clear.
+    and then the direct move; through one rest pose, the two ends' joint midpoint or either
+    end, with the telescope pulled in 0 to 2 m short of the shorter of the two ends; pulled in,
+    swung and pushed out again through two rest poses; or the rest pose in the middle of the
+    section (``safe``). Until the thirteenth session only that last one was tried, a long swing
+    to the section's centre and back (dusty demo: 4-8 s where the direct move takes 1.2 s,
+    around the duct's keep-off; docs/planner.md). Returns None when none is clear.
     """
     zero = np.zeros(len(lim.names))
     q0, q1 = np.asarray(state[0], float), np.asarray(target[0], float)
@@ -390,13 +390,16 @@ def _settle(segments: list, pending: dict | None, state: tuple) -> tuple:
 
 
 def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, clearance: Clearance,
-                      keep_off: float, robot: Robot, params: SprayParams) -> tuple[Segment, PassSegment] | None:
+                      keep_off: float, robot: Robot, params: SprayParams,
+                      surface: Callable[[], tuple] | None = None) -> tuple[Segment, PassSegment] | None:
     """The spray-on turnaround from the pending line's (shortened) end into ``seg``.
 
     The turnaround lays Q t of material about the arch; the two lines it joins give up
     v t of their length at that end between them (the pending line already gave ``tail``),
     which keeps the layer's mass where it was. Returns (move, ``seg`` shortened at its start),
-    or None when the move would not keep off the surface.
+    or None when the move would not keep off the surface or would spray out of tolerance
+    (``_turn_aims_well``, or where that proxy refuses, ``_turn_aims_on_surface`` on the areas'
+    own surface, given by ``surface()`` as the verifier sees it).
     """
     prev_end = pending["untrimmed"].trimmed(0.0, pending["tail"]).end_state()
     head = pending["tail"]
@@ -410,10 +413,37 @@ def _spray_turnaround(lim, pending: dict, seg: PassSegment, area_id: int, cleara
         head = max(seg.speed * move.duration - pending["tail"], 0.0)
     nxt = seg.trimmed(head, 0.0)
     move = ruckig_move(lim, prev_end, nxt.start_state(), area_id, "turnaround")
-    if not _move_clear(move, clearance, keep_off) or not _turn_aims_well(move, robot, params):
+    if not _move_clear(move, clearance, keep_off):
         return None
+    if not _turn_aims_well(move, robot, params):
+        lean = max(pending["untrimmed"].lean_deg, seg.lean_deg)
+        if surface is None or not _turn_aims_on_surface(move, robot, params, surface(), lean):
+            return None
     move.spray_on = True
     return move, nxt
+
+
+def _turn_aims_on_surface(move: Segment, robot: Robot, params: SprayParams, geo: tuple, lean_deg: float) -> bool:
+    """Whether a turnaround keeps half the verifier's tolerances on the areas' own surface.
+
+    ``geo``: (k-d tree, points, normals, spacing, footprint points), as the verifier's
+    ``pose_geometry`` takes them. Every 0.05 s the jet must meet the surface or aim just past
+    its edge (over the job's end arch), and where judged keep the standoff within 2.5 cm and the
+    angle within half the allowed angle plus ``lean_deg``, the lean of the lines it joins (the
+    verifier judges it against that lean). Where the lines lean up a wall's foot the two ends'
+    plane that ``_turn_aims_well`` assumes is not the rock's (large_overbreak's first bay: 44 of
+    its turnarounds refused so, each a stop and a spray-off move instead).
+    """
+    tree, P, Nrm, spacing, full = geo
+    t = np.linspace(0.0, move.duration, max(int(np.ceil(move.duration / 0.05)), 8) + 1)
+    q, _, _ = move.evaluate(t)
+    Ts = np.array([robot.T_base_frame(qk) for qk in q])
+    err, ang, status = pose_geometry(Ts[:, :3, 3], Ts[:, :3, 2], tree, P, Nrm, params.standoff,
+                                     params.sigma_ref, spacing, full)
+    if np.any(status == 2):
+        return False
+    j = status == 0
+    return bool(np.all(err[j] <= 0.025) and np.all(ang[j] <= 0.5 * params.max_angle_deg + lean_deg))
 
 
 _TOL_EVERY = 3  # samples between the tolerance checks of a pass's targets (6 cm at the default step)
@@ -839,7 +869,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 turn = None
                 if (params.spray_turnarounds and sp.kind == "line" and whole_head and pending is not None
                         and pending["key"] == (area.id, sp.layer) and abs(pending["s"] - sp.s) < 1.5 * line_pitch):
-                    turn = _spray_turnaround(lim, pending, seg, area.id, clearance, params.keep_off, robot, params)
+                    turn = _spray_turnaround(lim, pending, seg, area.id, clearance, params.keep_off, robot, params,
+                                             verifier_surface)
                 if turn is not None:
                     moves, seg = [turn[0]], turn[1]
                     moves[0].lean_deg = max(pending["untrimmed"].lean_deg, seg.lean_deg)

@@ -94,6 +94,36 @@ def test_plan_verifies_with_zero_violations(boom, bay, planned):
     assert planned.trajectory.dt <= 0.02
 
 
+def test_turnarounds_the_two_ends_plane_refuses_are_judged_on_the_surface(boom, bay, planned, monkeypatch):
+    """A spray-on turnaround is first judged on the plane its two ends aim at; where that
+    refuses (large_overbreak's first bay, whose lines lean up a wall's foot: 44 turnarounds,
+    each a stop and a spray-off move instead), the planner judges it on the areas' own surface
+    with half the verifier's tolerances. Here the plane check refuses every one: the surface
+    check keeps them sprayed, and the trajectory still verifies on every 3rd sample; on a
+    surface 4 cm nearer the nozzle it refuses them."""
+    from scipy.spatial import cKDTree
+
+    import planner.plan as plan_mod
+    from planner.verify import surface_stats
+
+    monkeypatch.setattr(plan_mod, "_turn_aims_well", lambda *a, **k: False)
+    plan = plan_areas([bay], boom, SprayParams())
+    on = [s for s in plan.segments if getattr(s, "kind", "") == "turnaround" and s.spray_on]
+    before = [s for s in planned.segments if getattr(s, "kind", "") == "turnaround" and s.spray_on]
+    assert len(on) >= 0.9 * len(before) > 50
+    rep = verify(plan.trajectory, boom, bay.points, bay.normals, geometry_stride=3)
+    assert rep.ok, rep.summary()
+    assert rep.violations["standoff"] == 0 and rep.violations["angle"] == 0
+    near = bay.points + 0.04 * bay.normals
+    tree = cKDTree(near)
+    geo = (tree, near, bay.normals, *surface_stats(tree, near, 0.15))
+    p = SprayParams()
+    assert not any(plan_mod._turn_aims_on_surface(s, boom, p, geo, 0.0) for s in on[:10])
+    tree = cKDTree(bay.points)
+    geo = (tree, bay.points, bay.normals, *surface_stats(tree, bay.points, 0.15))
+    assert all(plan_mod._turn_aims_on_surface(s, boom, p, geo, s.lean_deg) for s in on[:10])
+
+
 def test_pass_speed_builds_the_layer(boom, bay, planned):
     p = SprayParams()
     segs = [s for s in planned.segments if isinstance(s, PassSegment)]
@@ -571,7 +601,7 @@ def duct_plan(boom, bay):
 def test_moves_around_an_obstacle_take_the_quickest_clear_detour(duct_plan):
     """Where the direct move between two runs would pass within the keep-off distance (here of
     the duct), the planner takes the quickest clear route through rest poses with the telescope
-    pulled in; until the fourteenth session it always went through one rest pose in the middle
+    pulled in; until the thirteenth session it always went through one rest pose in the middle
     of the section (the dusty demo: 4-6 s per such move instead of 1.2 s direct)."""
     from planner.plan import _move_clear
     from planner.timing import ruckig_move
@@ -603,11 +633,12 @@ def test_moves_around_an_obstacle_take_the_quickest_clear_detour(duct_plan):
 
 def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_where_it_missed(boom, bay, duct_plan):
     """A duct under the left crown (keep-off points, 0.55 m radius) cuts the embed passes on that
-    side above 5.8 m: over a fifth of each is lost (a third until the fourteenth session, when the
-    planner found detours around the duct to the passes' ends above it). The first layer's lines run on to the arches only
-    where the embed passes missed; below, where they sprayed, the lines keep leaving the strip to
-    them. (Before, an embed pass that lost over a fifth sent every line of its side full length:
-    the strip got both; the dusty demo's wall beside the duct read 43 % over +10 %.)"""
+    side above 5.8 m: over a fifth of each is lost (a third until the thirteenth session, when the
+    planner found detours around the duct to the passes' ends above it). The first layer's lines
+    run on to the arches only where the embed passes missed; below, where they sprayed, the lines
+    keep leaving the strip to them. (Before, an embed pass that lost over a fifth sent every line
+    of its side full length: the strip got both; the dusty demo's wall beside the duct read 43 %
+    over +10 %.)"""
     plan = duct_plan[0]
 
     def aims(seg):
