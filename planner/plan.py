@@ -323,6 +323,10 @@ def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: n
             routes.append([pulled(base, pull)])
     for pull in (0.3, 0.5, 1.0, 2.0):  # pull in, swing, push out: around an obstacle between the ends
         routes.append([pulled(q0, pull), pulled(q1, pull)])
+    for k in range(1, len(q0)):  # one end's first joints with the other's last: turn, then swing
+        for pull in (0.0, 0.3, 1.0):
+            routes.append([pulled(np.r_[q0[:k], q1[k:]], pull)])
+            routes.append([pulled(np.r_[q1[:k], q0[k:]], pull)])
     if safe is not None:
         routes.append([np.asarray(safe, float)])
     moving = bool(np.any(state[1]) or np.any(state[2]))
@@ -803,10 +807,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                                    if e not in ends else 0.0 for e in (0, 1)])
             side_of = None  # an embed pass's _embed_side, found when first needed
             best = None
-            base_tilts = [_EMBED_LEAN * m_a] if sp.kind == "embed" else tilts + leans
-            for tilt in base_tilts:
-                # a lean beyond the allowed angle goes up the wall: the nozzle rises off the floor
-                toward = mount if tilt <= m_a else sp.surface + np.array([0.0, 0.0, 1.0])
+            base_tilts = [(_EMBED_LEAN * m_a, 1.0)] if sp.kind == "embed" else \
+                [(t, 1.0) for t in tilts + leans] + [(t, -1.0) for t in leans]
+            for tilt, up in base_tilts:
+                if up < 0 and best is not None and best[0] >= 0.9 * len(best[2]):
+                    break
+                # a lean beyond the allowed angle goes up the wall: the nozzle rises off the floor;
+                # where that leaves most of a line unreached, down it (behind an obstacle on the
+                # crown's side, the dusty scene's duct: seen from above it)
+                toward = mount if tilt <= m_a else sp.surface + np.array([0.0, 0.0, up])
                 O_noz, A = _nozzle_targets(sp, params.standoff, tilt, toward)
                 runs = _keep_off_runs(_solve_pass(ik, O_noz, A, q_prev, max_jump), clearance, params.keep_off)
                 if runs and tilt >= tilts[-1]:

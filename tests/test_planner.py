@@ -653,10 +653,51 @@ def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_whe
     assert lost and all(u["area_m2"] > 0.3 for u in lost)  # more than a fifth of each pass (1.6 m^2)
     wall = [h for s, h in first if s.kind == "line" and h[:, 1].mean() > 0 and 0.5 < h[:, 2].mean() < 5.0]
     assert len(wall) >= 10 and all(np.ptp(h[:, 0]) < 0.8 * span for h in wall)
-    # what lies behind the duct no rig move reaches: the nozzle or boom would be in the duct
-    # (the suggestion's reach test keeps off the cloud too; it had said "move the rig")
-    b = plan.bays[0]
-    assert b.unreachable_m2 > 0.5 and b.rig_shift_m is None and b.suggestion.startswith("no rig position")
+
+
+def test_lines_behind_an_obstacle_on_the_crown_lean_down_to_it(boom, bay, duct_plan):
+    """The lines behind the duct, which no pose within the allowed angle and no lean up the wall
+    reaches clear of it, lean down from above it (thirteenth session; over 0.5 m^2 of this bay and
+    0.31-0.38 m^2 of each dusty demo bay were left unsprayed before). The trajectory verifies."""
+    from scipy.spatial import cKDTree
+
+    plan, _ = duct_plan
+    p = SprayParams()
+    assert plan.bays[0].unreachable_m2 == 0.0
+    tree = cKDTree(bay.points)
+    down = []
+    for s in plan.segments:
+        if isinstance(s, PassSegment) and s.kind == "line" and s.lean_deg > p.max_angle_deg:
+            T = np.array([boom.T_base_frame(q) for q in s.waypoints])
+            u = -T[:, :3, 2]  # from the aim point toward the nozzle
+            aim = T[:, :3, 3] - p.standoff * u
+            n = bay.normals[tree.query(aim)[1]]
+            lean = u - np.sum(u * n, axis=1, keepdims=True) * n
+            if np.mean(lean[:, 2]) < 0:  # the nozzle leans down from the normal
+                down.append(aim[:, 2].mean())
+    assert down and all(5.0 < z < 7.5 for z in down)
+    rep = verify(plan.trajectory, boom, bay.points, bay.normals, geometry_stride=3)
+    assert rep.ok, rep.summary()
+
+
+def test_no_rig_move_is_suggested_for_rock_behind_an_obstacle(boom, bay, duct_plan):
+    """What lies behind the duct no rig move reaches within the allowed angle: the nozzle or
+    boom would be in the duct. The suggestion's reach test keeps off the cloud too (it had said
+    "move the rig")."""
+    from kinematics.ik import NozzleIK
+    from planner.clearance import Clearance
+    from planner.plan import _suggest_rig_shift
+
+    plan, cases = duct_plan
+    cloud = cases[0][0][5] if cases else None
+    assert isinstance(cloud, Clearance)
+    behind = (bay.points[:, 1] > 0) & (np.abs(bay.points[:, 2] - 6.1) < 0.15) & \
+        (np.abs(bay.points[:, 0] - bay.points[:, 0].mean()) < 0.2)
+    assert behind.sum() >= 3
+    ik = NozzleIK(boom, position_tol=1e-6, axis_tol=1e-6, limit_margin=0.015)
+    text, shift = _suggest_rig_shift(ik, bay.points[behind], bay.normals[behind], np.array([1.0, 0.0, 0.0]),
+                                     SprayParams(), cloud)
+    assert shift is None and text.startswith("no rig position")
 
 
 def test_the_strip_beside_an_embed_pass_that_the_limits_slow_is_left_wider(boom, bay, planned, monkeypatch):
