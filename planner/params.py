@@ -46,8 +46,10 @@ class SprayParams:
         max_lean_deg: where no pose within max_angle_deg of the normal reaches a line (a wall's
             foot beside the floor, seen from a rig that stands close), the line may lean up the
             wall (toward +z of the base frame) up to this far, the smallest of 15, 25, 35, ...
-            deg that reaches; the bay report lists those parts (``leaned``) and the trajectory
-            their time intervals, which the verifier judges against their planned lean. At or
+            deg that reaches (where those leave most of the line unreached, down the wall:
+            rock behind an obstacle on the crown's side); the bay report lists those parts
+            (``leaned``) and the trajectory their time intervals, which the verifier judges
+            against their planned lean. At or
             below max_angle_deg: such parts are left unsprayed and reported unreachable.
         skip_out_of_tolerance: turn the spray off on every sample where the jet would leave
             the verifier's tolerances (standoff band, angle, planned lean) on the areas' own

@@ -741,7 +741,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
     # Lean at most 90 % of the allowed angle: the verifier measures against its own smoothed normal.
     m_a = math.radians(params.max_angle_deg)
     tilts = [0.0, 0.45 * m_a, 0.9 * m_a]
-    leans = _lean_tilts(params)  # beyond the allowed angle, up the wall, where nothing else reaches
+    leans = _lean_tilts(params)  # beyond the allowed angle, up (or down) the wall, where nothing else reaches
     surface_cache: list = []
 
     def verifier_surface() -> tuple:

@@ -43,8 +43,9 @@ def add_spray_args(p: argparse.ArgumentParser) -> None:
              "seam_embed_factor": "extra an arch that ends the job gets from its embed pass (1.4)",
              "embed_speed": "nozzle speed of the arch-embedding passes [m/s] (0.3)",
              "keep_off": "least distance of nozzle and boom from the surface [m] (0.3)",
-             "max_lean_deg": "where nothing within --max-angle-deg reaches a line (a wall's foot), lean up the "
-                             "wall up to this far, reported; <= --max-angle-deg: leave it unsprayed [deg] (45)"}
+             "max_lean_deg": "where nothing within --max-angle-deg reaches a line (a wall's foot, rock behind a "
+                             "duct), lean up (or down) the wall up to this far, reported; <= --max-angle-deg: "
+                             "leave it unsprayed [deg] (45)"}
     for flag, key in SPRAY_FLAGS.items():
         g.add_argument(flag, dest=key, type=float, default=None, help=helps[key])
     switch_helps = {"spray_turnarounds": "spray through the turnarounds above the arches (on)",
