@@ -297,14 +297,16 @@ def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: n
             clearance: Clearance, keep_off: float, area_id: int, kind: str) -> list[Segment] | None:
     """The quickest move from ``state`` to ``target`` through a rest pose that keeps off the surface.
 
-    Called where the direct time-optimal move does not. Tried, each chained state to state
-    (from speed, braking to rest first where the first leg would swing into the rock): braking
-    and then the direct move; through one rest pose, the two ends' joint midpoint or either
-    end, with the telescope pulled in 0 to 2 m short of the shorter of the two ends; pulled in,
-    swung and pushed out again through two rest poses; or the rest pose in the middle of the
-    section (``safe``). Until the thirteenth session only that last one was tried, a long swing
-    to the section's centre and back (dusty demo: 4-8 s where the direct move takes 1.2 s,
-    around the duct's keep-off; docs/planner.md). Returns None when none is clear.
+    Called where the direct time-optimal move does not (or would cross a joint limit). Tried,
+    each chained state to state (from speed, braking to rest first where the first leg would
+    swing into the rock): braking and then the direct move; through one rest pose, the two
+    ends' joint midpoint or either end, with the telescope pulled in 0 to 2 m short of the
+    shorter of the two ends; one end's first joints with the other's last (turn the wrist, then
+    swing, or the other way round); pulled in, swung and pushed out again through two rest
+    poses; or the rest pose in the middle of the section (``safe``). Until the thirteenth
+    session only that last one was tried, a long swing to the section's centre and back (dusty
+    demo: 4-8 s where the direct move takes 1.2 s, around the duct's keep-off; docs/planner.md).
+    Returns None when none is clear.
     """
     zero = np.zeros(len(lim.names))
     q0, q1 = np.asarray(state[0], float), np.asarray(target[0], float)
@@ -888,10 +890,15 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 pending = None
                 try:
                     if turn is None:
-                        moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
-                        if not _move_clear(moves[0], clearance, params.keep_off):
+                        try:
+                            moves = [ruckig_move(lim, state, seg.start_state(), aid, kind)]
+                        except SprayplanError:  # the direct move would cross a joint limit
+                            moves = []
+                        if not moves or not _move_clear(moves[0], clearance, params.keep_off):
                             moves = _detour(lim, robot.prismatic, state, seg.start_state(), safe, clearance,
                                             params.keep_off, aid, kind) or moves
+                        if not moves:
+                            raise SprayplanError("no move to this pass stays within the joint limits")
                     if not all(_move_clear(m, clearance, params.keep_off) for m in moves):
                         raise SprayplanError("no move to this pass keeps the boom off the surface")
                 except SprayplanError as e:  # the move would cross a limit or the surface: skip the run
