@@ -437,8 +437,8 @@ def _turn_aims_on_surface(move: Segment, robot: Robot, params: SprayParams, geo:
     its edge (over the job's end arch), and where judged keep the standoff within 2.5 cm and the
     angle within half the allowed angle plus ``lean_deg``, the lean of the lines it joins (the
     verifier judges it against that lean). Where the lines lean up a wall's foot the two ends'
-    plane that ``_turn_aims_well`` assumes is not the rock's (large_overbreak's first bay: 44 of
-    its turnarounds refused so, each a stop and a spray-off move instead).
+    plane that ``_turn_aims_well`` assumes is not the rock's (large_overbreak's first bay: 12 of
+    the demo plan's turnarounds refused so, each a stop and a spray-off move instead; 7 now).
     """
     tree, P, Nrm, spacing, full = geo
     t = np.linspace(0.0, move.duration, max(int(np.ceil(move.duration / 0.05)), 8) + 1)

@@ -96,8 +96,8 @@ def test_plan_verifies_with_zero_violations(boom, bay, planned):
 
 def test_turnarounds_the_two_ends_plane_refuses_are_judged_on_the_surface(boom, bay, planned, monkeypatch):
     """A spray-on turnaround is first judged on the plane its two ends aim at; where that
-    refuses (large_overbreak's first bay, whose lines lean up a wall's foot: 44 turnarounds,
-    each a stop and a spray-off move instead), the planner judges it on the areas' own surface
+    refuses (large_overbreak's first bay, whose lines lean up a wall's foot: 12 turnarounds of
+    the demo's plan, each a stop and a spray-off move instead), the planner judges it on the areas' own surface
     with half the verifier's tolerances. Here the plane check refuses every one: the surface
     check keeps them sprayed, and the trajectory still verifies on every 3rd sample; on a
     surface 4 cm nearer the nozzle it refuses them."""
