@@ -319,18 +319,25 @@ def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: n
         v[tele] = np.minimum(q0[tele], q1[tele]) - pull
         return np.clip(v, lo, hi)
 
-    routes: list[list[np.ndarray]] = []
+    candidates: list[list[np.ndarray]] = []
     for base in (0.5 * (q0 + q1), q0, q1):
         for pull in (0.0, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0):
-            routes.append([pulled(base, pull)])
+            candidates.append([pulled(base, pull)])
     for pull in (0.3, 0.5, 1.0, 2.0):  # pull in, swing, push out: around an obstacle between the ends
-        routes.append([pulled(q0, pull), pulled(q1, pull)])
+        candidates.append([pulled(q0, pull), pulled(q1, pull)])
     for k in range(1, len(q0)):  # one end's first joints with the other's last: turn, then swing
         for pull in (0.0, 0.3, 1.0):
-            routes.append([pulled(np.r_[q0[:k], q1[k:]], pull)])
-            routes.append([pulled(np.r_[q1[:k], q0[k:]], pull)])
+            candidates.append([pulled(np.r_[q0[:k], q1[k:]], pull)])
+            candidates.append([pulled(np.r_[q1[:k], q0[k:]], pull)])
     if safe is not None:
-        routes.append([np.asarray(safe, float)])
+        candidates.append([np.asarray(safe, float)])
+    # the same route twice (a pull clipped at the telescope's limit, ends that share joints) is
+    # timed and checked once
+    routes: list[list[np.ndarray]] = []
+    for r in candidates:
+        if not any(len(r) == len(o) and all(np.allclose(a, b, atol=1e-9) for a, b in zip(r, o, strict=True))
+                   for o in routes):
+            routes.append(r)
     moving = bool(np.any(state[1]) or np.any(state[2]))
     rest = (q0, zero, zero)
     options: list[list[Segment]] = []

@@ -97,8 +97,8 @@ def test_plan_verifies_with_zero_violations(boom, bay, planned):
 def test_turnarounds_the_two_ends_plane_refuses_are_judged_on_the_surface(boom, bay, planned, monkeypatch):
     """A spray-on turnaround is first judged on the plane its two ends aim at; where that
     refuses (large_overbreak's first bay, whose lines lean up a wall's foot: 12 turnarounds of
-    the demo's plan, each a stop and a spray-off move instead), the planner judges it on the areas' own surface
-    with half the verifier's tolerances. Here the plane check refuses every one: the surface
+    the demo's plan, each a stop and a spray-off move instead), the planner judges it on the
+    areas' own surface with half the verifier's tolerances. Here the plane check refuses every one: the surface
     check keeps them sprayed, and the trajectory still verifies on every 3rd sample; on a
     surface 4 cm nearer the nozzle it refuses them."""
     from scipy.spatial import cKDTree
@@ -574,8 +574,9 @@ def test_a_pass_is_cut_where_its_footprint_would_break_the_tolerances():
 
 @pytest.fixture(scope="module")
 def duct_plan(boom, bay):
-    """The bay planned with a duct under the left crown (keep-off points, 0.55 m radius), and
-    every detour the planner looked for: (its arguments, the moves it returned)."""
+    """The bay planned with a duct under the left crown (keep-off points, 0.55 m radius): the
+    plan, every detour the planner looked for (its arguments, the moves it returned), and the
+    keep-off cloud."""
     import planner.plan as plan_mod
 
     xs, ang = np.arange(9.0, 12.0, 0.03), np.arange(0.0, 2 * np.pi, 0.03 / 0.55)
@@ -590,23 +591,24 @@ def duct_plan(boom, bay):
         cases.append((args, out))
         return out
 
+    cloud = np.r_[bay.points, duct]
     plan_mod._detour = recorded
     try:
-        plan = plan_areas([bay], boom, SprayParams(), keep_off_points=np.r_[bay.points, duct])
+        plan = plan_areas([bay], boom, SprayParams(), keep_off_points=cloud)
     finally:
         plan_mod._detour = detour
-    return plan, cases
+    return plan, cases, cloud
 
 
 def test_moves_around_an_obstacle_take_the_quickest_clear_detour(duct_plan):
     """Where the direct move between two runs would pass within the keep-off distance (here of
     the duct), the planner takes the quickest clear route through rest poses with the telescope
     pulled in; until the thirteenth session it always went through one rest pose in the middle
-    of the section (the dusty demo: 4-6 s per such move instead of 1.2 s direct)."""
+    of the section (the dusty demo: 4.6-9.5 s per such move where the direct one takes 1.1-4.4 s)."""
     from planner.plan import _move_clear
     from planner.timing import ruckig_move
 
-    plan, cases = duct_plan
+    plan, cases, _ = duct_plan
     assert cases
     zero = np.zeros(5)
     gains = []
@@ -661,7 +663,7 @@ def test_lines_behind_an_obstacle_on_the_crown_lean_down_to_it(boom, bay, duct_p
     0.31-0.38 m^2 of each dusty demo bay were left unsprayed before). The trajectory verifies."""
     from scipy.spatial import cKDTree
 
-    plan, _ = duct_plan
+    plan = duct_plan[0]
     p = SprayParams()
     assert plan.bays[0].unreachable_m2 == 0.0
     tree = cKDTree(bay.points)
@@ -688,9 +690,7 @@ def test_no_rig_move_is_suggested_for_rock_behind_an_obstacle(boom, bay, duct_pl
     from planner.clearance import Clearance
     from planner.plan import _suggest_rig_shift
 
-    plan, cases = duct_plan
-    cloud = cases[0][0][5] if cases else None
-    assert isinstance(cloud, Clearance)
+    cloud = Clearance(boom, duct_plan[2], cap=SprayParams().keep_off + 0.1)  # as the planner builds it
     behind = (bay.points[:, 1] > 0) & (np.abs(bay.points[:, 2] - 6.1) < 0.15) & \
         (np.abs(bay.points[:, 0] - bay.points[:, 0].mean()) < 0.2)
     assert behind.sum() >= 3
