@@ -676,8 +676,9 @@ def test_the_dusty_scene_is_perceived_through_its_veil(boom, seed):
     saturation: LSD found no arch edge in the dusty scene's 70 tiles, each capture's planes
     tilted 4-6 deg on the boxes' sides, and the merge found 1 bay of 3 (seed 3; 56.5 cm off).
     The contrast-stretched retry in veiled images finds every bay (measured here, largest /
-    median distance over the whole arch: seed 3, the example scene's, 1.5 / 0.4 cm; seed 5 5.3 /
-    1.9 cm)."""
+    median distance over the whole arch: seed 3, the example scene's, 1.5 / 0.5 cm; seed 5 3.3 /
+    1.1 cm, 4.9 / 1.8 cm until the fourteenth session, when cables beside a flange stopped
+    widening its hits, ``test_clutter_beside_a_flange_does_not_move_its_arch``)."""
     import sim
     from perception.lines.edges import veil
 
@@ -688,4 +689,36 @@ def test_the_dusty_scene_is_perceived_through_its_veil(boom, seed):
     areas, _, areas2 = _second_pass(cs, _with_shipped_detector(cs, boom), boom)
     assert len(areas2) == len(cs.truth["bays"]) == 3
     err = _arch_errors(world, cs, areas2)
-    assert err.max() <= 0.08 and np.median(err) <= 0.03, (err.max(), np.median(err))
+    assert err.max() <= 0.04 and np.median(err) <= 0.015, (err.max(), np.median(err))
+
+
+def test_clutter_beside_a_flange_does_not_move_its_arch(boom, tmp_path):
+    """Cables and lamps along the wall stand out of the rock beside an arch like its flange, and
+    their hits within the hit band widen the flange face's hits on one side: the dusty scene's
+    first arch read 1.0-3.6 cm off in four of its five captures, its merged plane 2.4 cm (3.7 cm
+    over the whole arch). Where an observation's hits span more than the face's width (the lower
+    quartile of every observation's) by 2 cm, only those in its densest window of that width
+    count. Measured: dusty seed 3 at most 1.6 cm over every arch, seed 5 0.3 cm (1.0 before)."""
+    import sim
+    from perception.detection import ArchDetector
+    from perception.fusion.arch_plane import ArchPlane
+    from perception.fusion.folder import perceive_folder
+    from perception.fusion.merge import _offset
+
+    # one observation: a 15 cm face and, past its upper edge, a cable's hits (8 % of them)
+    rng = np.random.default_rng(0)
+    n = np.array([1.0, 0.0, 0.0])
+    face = np.c_[rng.uniform(-0.075, 0.075, 400), rng.uniform(2.0, 4.0, 400), np.full(400, 3.0)]
+    cable = np.c_[rng.uniform(0.10, 0.16, 35), np.full(35, 4.2), rng.uniform(2.5, 3.0, 35)]
+    p = ArchPlane(n, 0.0, np.zeros(3), 435, True, hits=np.r_[face, cable] + [9.0, 0.0, 0.0])
+    assert abs(_offset(p, n) - 9.0) > 0.02  # the quantiles' midpoint moves with the cable
+    assert abs(_offset(p, n, width=0.15) - 9.0) < 0.005
+    clean = ArchPlane(n, 0.0, np.zeros(3), 400, True, hits=face + [9.0, 0.0, 0.0])
+    assert _offset(clean, n, width=0.15) == _offset(clean, n)  # within the width: untouched
+
+    scene = sim.load_scene("sim/scenes/dusty.yaml").replace(seed=3)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, tmp_path / "capture", world=world)
+    areas, _ = perceive_folder(tmp_path / "capture", boom, detector=ArchDetector())
+    assert len(areas) == 3
+    assert _arch_errors(world, cs, areas).max() <= TOL["fusion_arch_plane_m"]

@@ -8,7 +8,9 @@ over every capture, arch by arch (``_pooled_normal``: each capture sees a piece 
 all of them together its whole span); else the weighted mean of the captures' normals. A
 group's offset along it is the weighted median of its observations' (weight: samples; planes
 whose depth came from the rock, not the arch, and, in a group the scan placed, planes it did
-not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles,
+not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles
+(within their densest window of the flange face's width where clutter beside the flange put
+hits past its edge, ``_offset``),
 moved away from the sensor by 0.42 x the scan's range noise x the tangent of the view's angle
 off the arch plane (``_oblique_shift``: oblique views read short toward the sensor). An
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
@@ -53,6 +55,11 @@ NEXT_TOL = 0.1
 MAX_END_GAP_DEV = 0.25
 MIN_END_CONFIRM = 0.5
 HITS_AGREE = 0.06
+# hits spanning the flange face's width (the lower quartile of the observations' spans) by more
+# than TRIM_EXCESS: only those in its densest window, TRIM_SLACK wider, count
+FACE_Q = 0.25
+TRIM_EXCESS = 0.02
+TRIM_SLACK = 0.01
 OBLIQUE_SHIFT = 0.42
 MAX_OBLIQUE_SHIFT = 0.03
 NOISE_CELL = 0.25
@@ -95,6 +102,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     n_fit = _pooled_normal(members, n_mean)
     placed = np.array([p.hits is not None for _, _, p in obs])
     noise = None if n_fit is None else _range_noise([p for _, _, p in obs], n_fit)
+    width = None if n_fit is None else _face_width([p for _, _, p in obs], n_fit)
     if n_fit is not None:
         # A capture whose hits of an arch lie off the other captures' (rock bumps at grazing
         # angles taken for the arch: inclined seed 16's crown view, 22 cm) tilts the pooled
@@ -110,7 +118,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
     placed_g = [bool(placed[group == gi].any()) for gi in range(g + 1)]
     if n_fit is not None:
         n_mean = n_fit
-        s_all = np.array([_offset(p, n_mean, noise) for _, _, p in obs])
+        s_all = np.array([_offset(p, n_mean, noise, width) for _, _, p in obs])
         # where the scan placed an arch by its hits, other observations of it count little
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
         w_all = np.where(suspect, w_all * SUSPECT_WEIGHT, w_all)
@@ -302,20 +310,49 @@ def _pooled_normal(members: list[list], n_mean: np.ndarray, skip: set | None = N
     return n
 
 
-def _offset(p, n: np.ndarray, noise: float | None = None) -> float:
+def _offset(p, n: np.ndarray, noise: float | None = None, width: float | None = None) -> float:
     """A capture's plane's offset along the common normal n (n . x on it).
 
     Midway between its hits' ``OFFSET_TAIL`` and 1 - ``OFFSET_TAIL`` quantiles along n (the
     inner flange's face spans the flange's width evenly), moved away from the sensor by
     ``_oblique_shift`` where the scan's range ``noise`` [m] is known; without hits, n . its centre.
+    Where those quantiles span more than ``width`` (the arches' flange face as the captures
+    see it, ``_face_width``) by over ``TRIM_EXCESS``, only the hits in the window of ``width``
+    + ``TRIM_SLACK`` that holds the most of them count (``_densest_window``): something standing
+    beside the flange (a cable, a lamp) put hits past its edge.
     """
     if p.hits is not None and len(p.hits) >= 10:
-        q0, q1 = np.quantile(p.hits @ n, [OFFSET_TAIL, 1 - OFFSET_TAIL])
+        s = p.hits @ n
+        q0, q1 = np.quantile(s, [OFFSET_TAIL, 1 - OFFSET_TAIL])
+        if width is not None and q1 - q0 > width + TRIM_EXCESS:
+            q0, q1 = np.quantile(_densest_window(s, width + TRIM_SLACK), [OFFSET_TAIL, 1 - OFFSET_TAIL])
         t = 0.5 * (q0 + q1)
         if noise is not None and p.sensor is not None:
             t += _oblique_shift(p.hits, p.sensor, n, noise)
         return float(t)
     return float(n @ p.centre)
+
+
+def _densest_window(s: np.ndarray, w: float) -> np.ndarray:
+    """The values of ``s`` in the window ``w`` wide that holds the most of them (the middle one of equals)."""
+    s = np.sort(s)
+    end = np.searchsorted(s, s + w, side="right")
+    count = end - np.arange(len(s))
+    best = np.flatnonzero(count == count.max())
+    i = int(best[len(best) // 2])
+    return s[i:end[i]]
+
+
+def _face_width(planes, n: np.ndarray) -> float | None:
+    """The lower quartile (``FACE_Q``) of the spans [m] along n of the planes' hits (their ``OFFSET_TAIL`` quantiles).
+
+    The inner flange's face as the rings see it (every arch of a tunnel has the same section);
+    a quartile, not the median, since the spans that clutter beside a flange widened are many
+    in a cluttered heading (dusty seed 3: 5 of 15, 19-22 cm against 14-16). None without hits.
+    """
+    spans = [float(np.subtract(*np.quantile(p.hits @ n, [1 - OFFSET_TAIL, OFFSET_TAIL])))
+             for p in planes if p.hits is not None and len(p.hits) >= 10]
+    return float(np.quantile(spans, FACE_Q)) if spans else None
 
 
 def _oblique_shift(hits: np.ndarray, sensor: np.ndarray, n: np.ndarray, noise: float) -> float:
