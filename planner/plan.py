@@ -293,6 +293,11 @@ def _move_clear(move: Segment, clearance: Clearance, keep_off: float) -> bool:
     return bool(np.all(c >= keep_off))
 
 
+DETOUR_SEED = 0
+DETOUR_SAMPLES = 256
+DETOUR_TRIES = 24
+
+
 def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: np.ndarray | None,
             clearance: Clearance, keep_off: float, area_id: int, kind: str) -> list[Segment] | None:
     """The quickest move from ``state`` to ``target`` through a rest pose that keeps off the surface.
@@ -353,23 +358,65 @@ def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: n
         except SprayplanError:
             pass
     best = min((sum(m.duration for m in o) for o in options), default=math.inf)
-    for route in routes:
+
+    def consider(route: list[np.ndarray], best: float) -> float:
         vias = [(v, zero, zero) for v in route]
         try:
             rest_legs = [ruckig_move(lim, u, w, area_id, kind) for u, w in
                          zip(vias, [*vias[1:], target], strict=True)]
             if sum(m.duration for m in rest_legs) >= best or not clear(rest_legs):
-                continue
+                return best
             first = [ruckig_move(lim, state, vias[0], area_id, kind)]
             if not clear(first) and moving:
                 first = [ruckig_move(lim, state, rest, area_id, kind), ruckig_move(lim, rest, vias[0], area_id, kind)]
         except SprayplanError:
-            continue
+            return best
         total = sum(m.duration for m in [*first, *rest_legs])
         if total < best and clear(first):
             options.append([*first, *rest_legs])
-            best = total
+            return total
+        return best
+
+    for route in routes:
+        best = consider([*route], best)
+    # Rest poses drawn at random (seeded: the same plan every run), half anywhere within the
+    # limits, half about the ends' midpoint: the wrist turned and the nozzle tilted away from an
+    # obstacle beside the line, which no pose above combines with a swing (the dusty demo's
+    # detours over the duct: 7.5-11.5 s through the section's middle, 3.4-4.1 s through such a
+    # pose). Only the DETOUR_TRIES quickest by their rest-to-rest lower bound, and quicker than
+    # the best so far, are timed.
+    rng = np.random.default_rng(DETOUR_SEED)
+    n = DETOUR_SAMPLES // 2
+    drawn = np.r_[lo + rng.random((n, len(lo))) * (hi - lo),
+                  0.5 * (q0 + q1) + rng.normal(0.0, 0.25, (n, len(lo))) * (hi - lo)]
+    drawn = np.clip(drawn, lo, hi)
+    bound = _rest_time(drawn - q0, lim) + _rest_time(q1 - drawn, lim)
+    for i in np.argsort(bound)[:DETOUR_TRIES]:
+        if bound[i] >= best:
+            break
+        best = consider([drawn[i]], best)
     return min(options, key=lambda o: sum(m.duration for m in o)) if options else None
+
+
+def _rest_time(dq: np.ndarray, lim) -> np.ndarray:
+    """(K,) the time-optimal jerk-limited rest-to-rest time of moves by ``dq`` (K, nq): the slowest joint's.
+
+    Per joint the seven-phase profile: accelerate to the peak speed (the velocity limit, or
+    what the distance allows) with the acceleration limit (or what the jerk allows), cruise,
+    brake alike.
+    """
+    d = np.abs(np.atleast_2d(dq))
+    v, a, j = lim.velocity, lim.acceleration, lim.jerk
+    def ramp(vp):  # time to reach vp from rest
+        return np.where(vp >= a * a / j, vp / a + a / j, 2.0 * np.sqrt(vp / j))
+    t_v = ramp(v)
+    d_v = v * t_v  # distance to reach v and brake from it
+    # peak speed below v: d = vp ramp(vp); with the acceleration limit reached, else not
+    vp_a = 0.5 * a * (-a / j + np.sqrt((a / j) ** 2 + 4.0 * d / a))
+    vp_j = np.cbrt(0.25 * d * d * j)
+    vp = np.where(vp_a >= a * a / j, vp_a, vp_j)
+    t = np.where(d >= d_v, 2.0 * t_v + (d - d_v) / v, 2.0 * ramp(vp))
+    return t.max(axis=1)
 
 
 def _brake_room(seg: PassSegment, lim, clearance: Clearance, keep_off: float) -> tuple[PassSegment, float]:

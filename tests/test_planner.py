@@ -633,6 +633,46 @@ def test_moves_around_an_obstacle_take_the_quickest_clear_detour(duct_plan):
     assert gains and max(gains) > 1.0
 
 
+def test_detours_also_try_rest_poses_drawn_at_random_and_keep_the_quickest(duct_plan, monkeypatch):
+    """Besides the structured rest poses (midpoints, pulls, turn-then-swing), the detour search
+    times the quickest of a seeded draw of rest poses by their rest-to-rest bound: a wrist
+    turned and a nozzle tilted away from the duct together with a swing, which none of the
+    structured ones combines. Measured here: one of the four detours 8.1 s quicker, the others
+    as quick. The search is deterministic."""
+    import planner.plan as plan_mod
+
+    _, cases, _ = duct_plan
+    gains = []
+    for args, moves in cases:
+        if moves is None:
+            continue
+        new_t = sum(m.duration for m in moves)
+        again = plan_mod._detour(*args)
+        assert again is not None and sum(m.duration for m in again) == pytest.approx(new_t, abs=1e-9)
+        with monkeypatch.context() as m:
+            m.setattr(plan_mod, "DETOUR_TRIES", 0)
+            structured = plan_mod._detour(*args)
+        old_t = math.inf if structured is None else sum(m.duration for m in structured)
+        assert new_t <= old_t + 1e-9
+        gains.append(old_t - new_t)
+    assert gains and max(gains) > 2.0
+
+
+def test_the_rest_to_rest_bound_is_ruckigs_time(boom):
+    """``_rest_time``, the seven-phase jerk-limited profile per joint, is what Ruckig takes for
+    a move from rest to rest (to its 0.1 % margin on the limits), so the draw is ordered by it."""
+    from planner.plan import _rest_time
+    from planner.timing import ruckig_move
+
+    lim, zero = boom.limits, np.zeros(5)
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        q0 = lim.lower + rng.random(5) * (lim.upper - lim.lower)
+        q1 = np.clip(q0 + rng.normal(0.0, 0.1, 5) * (lim.upper - lim.lower) * rng.random(), lim.lower, lim.upper)
+        t = ruckig_move(lim, (q0, zero, zero), (q1, zero, zero)).duration
+        assert t == pytest.approx(_rest_time(q1 - q0, lim)[0], rel=2e-3)
+
+
 def test_an_embed_pass_cut_by_an_obstacle_leaves_its_strip_to_the_lines_only_where_it_missed(boom, bay, duct_plan):
     """A duct under the left crown (keep-off points, 0.55 m radius) cuts the embed passes on that
     side above 5.8 m: over a fifth of each is lost (a third until the thirteenth session, when the
