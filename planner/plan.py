@@ -58,7 +58,9 @@ class BayReport:
         unreachable_m2: the bay's area left unsprayed (lost line area averaged over layers).
         max_angle_deg: largest spray angle off the normal used [deg].
         leaned: parts sprayed beyond the allowed angle because nothing closer to the normal
-            reaches them: {"kind", "angle_deg", "area_m2", "x_range", "z_range"}.
+            reaches them: {"kind", "angle_deg", "toward", "area_m2", "x_range", "z_range"};
+            toward: "up" (the nozzle raised, aiming up the wall) or "down" (lowered onto the rock
+            from above, behind an obstacle on the crown's side).
         slowed: passes slowed below their speed by joint limits: {"requested", "speed", "kind"}.
         skipped: why reachable runs were skipped (a move across a joint limit or the surface).
         suggestion: where the rig could stand to reach the skipped parts, or "".
@@ -72,6 +74,9 @@ class BayReport:
             turned off because the jet would leave the verifier's tolerances on the surface:
             {"kind", "samples", "area_m2", "x_range", "z_range"}; their line and turnaround
             area (length x spacing, a layer's share) is counted in ``unreachable_m2``.
+        detours, detour_s: the moves into this bay's passes that went round the keep-off cloud
+            (or a joint limit) through rest poses instead of straight (``_detour``), and their
+            time [s], part of ``time_s`` less ``spray_time_s``.
 
     """
 
@@ -93,6 +98,8 @@ class BayReport:
     unobserved_z: tuple = ()
     rig_shift_m: float | None = None
     out_of_tolerance: tuple = ()
+    detours: int = 0
+    detour_s: float = 0.0
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -815,6 +822,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         speeds: dict[int, float] = {}
         unreachable = []
         leaned: list[dict] = []
+        detours: list[float] = []  # the time of each move that went round the keep-off cloud
         limit_skips: list[str] = []
         slowed = []
         max_tilt = 0.0
@@ -885,10 +893,10 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     runs = _tolerance_runs(runs, O_noz, A, verifier_surface(), tilt, params)
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:
-                    best = (covered, tilt, O_noz, runs)
+                    best = (covered, tilt, O_noz, runs, up)
                 if covered == len(O_noz):
                     break
-            covered, tilt, O_noz, runs = best
+            covered, tilt, O_noz, runs, up = best
             lean_deg = round(math.degrees(tilt), 3) if tilt > m_a + 1e-9 else 0.0
             mask = np.zeros(len(O_noz), bool)
             if sp.kind == "line" and sp.layer not in speeds:
@@ -949,8 +957,11 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                         except SprayplanError:  # the direct move would cross a joint limit
                             moves = []
                         if not moves or not _move_clear(moves[0], clearance, params.keep_off):
-                            moves = _detour(lim, robot.prismatic, state, seg.start_state(), safe, clearance,
-                                            params.keep_off, aid, kind) or moves
+                            around = _detour(lim, robot.prismatic, state, seg.start_state(), safe, clearance,
+                                             params.keep_off, aid, kind)
+                            if around:
+                                moves = around
+                                detours.append(sum(m.duration for m in around))
                         if not moves:
                             raise SprayplanError("no move to this pass stays within the joint limits")
                     if not all(_move_clear(m, clearance, params.keep_off) for m in moves):
@@ -977,7 +988,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
             if lean_deg and mask.any():
                 pts = sp.surface[mask]
                 xm = pts @ surf.axis
-                leaned.append({"kind": sp.kind, "angle_deg": round(lean_deg, 1),
+                leaned.append({"kind": sp.kind, "angle_deg": round(lean_deg, 1), "toward": "up" if up > 0 else "down",
                                "area_m2": round(float(np.count_nonzero((xm >= _ax[0] - params.overrun)
                                                                        & (xm <= _ax[1] + params.overrun)))
                                                 * params.sample_step * params.spacing, 4),
@@ -1038,7 +1049,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                  round(t_spray, 3), round(lb / t_bay, 4) if t_bay > 0 else 0.0,
                                  n_pass, tuple(unreachable), round(lost, 4), round(math.degrees(max_tilt), 2),
                                  tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion, tuple(leaned),
-                                 unseen_m2, unseen_z, shift))
+                                 unseen_m2, unseen_z, shift, detours=len(detours),
+                                 detour_s=round(sum(detours), 3)))
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))

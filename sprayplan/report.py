@@ -80,6 +80,15 @@ def _svg_series(t: np.ndarray, y: np.ndarray, lo: float, hi: float, title: str, 
             f'<polyline fill="none" stroke="#246" stroke-width="1" points="{pts}"/></svg>')
 
 
+def _leaned_text(leaned: list) -> str:
+    """"1.50 m2 in 6 passes (2 down the wall)" for a bay report's ``leaned`` entries, or "-"."""
+    if not leaned:
+        return "-"
+    down = sum(e.get("toward") == "down" for e in leaned)
+    return (f"{sum(e['area_m2'] for e in leaned):.2f} m2 in {len(leaned)} passes"
+            + (f" ({down} down the wall)" if down else ""))
+
+
 def _rig_move_line(move: dict | None) -> str:
     """One paragraph on the rig move the plan asked for (metrics.json ``rig_move``), or nothing."""
     if not move:
@@ -190,9 +199,12 @@ def build_report(run_dir: str | Path) -> str:
     bay_total = 0.0
     for b in plan.get("bays", []):
         bay_total += b["time_s"]
+        n_det = b.get("detours", 0)
         trows.append([b["area_id"], f"{b['spray_time_s']:.0f}", f"{b['time_s'] - b['spray_time_s']:.0f}",
+                      f"{n_det}, {b.get('detour_s', 0.0):.0f} s" if n_det else "-",
                       f"{b['lower_bound_s']:.0f}", f"{b['efficiency']:.3f}"])
     parts.append("<h2>Time budget</h2>" + _table(trows, ["bay", "spray s", "turnarounds and moves s",
+                                                      "of the moves: detours round obstacles",
                                                       "physical bound s", "efficiency"])
                  + f"<p>transfers (approach, between bays, retreat): {traj.duration - bay_total:.0f} s</p>")
     # reachability
@@ -208,7 +220,7 @@ def build_report(run_dir: str | Path) -> str:
                        f"(z {z0:.1f}-{z1:.1f} m)")
         rrows.append([b["area_id"], f"{b.get('unreachable_m2', 0):.2f}", len(b.get("unreachable", [])),
                       f"{b.get('max_angle_deg', 0):.1f}",
-                      f"{sum(e['area_m2'] for e in leaned):.2f} m2 in {len(leaned)} passes" if leaned else "-",
+                      _leaned_text(leaned),
                       f"{b.get('unobserved_m2', 0):.2f}"
                       + (f" (z {unseen[0]:.1f}-{unseen[1]:.1f} m)" if unseen else ""),
                       oot_txt, b.get("suggestion", "") or "-"])

@@ -718,8 +718,29 @@ def test_lines_behind_an_obstacle_on_the_crown_lean_down_to_it(boom, bay, duct_p
             if np.mean(lean[:, 2]) < 0:  # the nozzle leans down from the normal
                 down.append(aim[:, 2].mean())
     assert down and all(5.0 < z < 7.5 for z in down)
+    # the bay report says which way each lean went: as many lines down as the segments show
+    leaned = plan.bays[0].leaned
+    assert {e["toward"] for e in leaned} <= {"up", "down"}
+    lines_down = [e for e in leaned if e["kind"] == "line" and e["toward"] == "down"]
+    assert 0 < len(lines_down) <= len(down)
+    assert all(5.0 < e["z_range"][0] and e["z_range"][1] < 7.5 for e in lines_down)
     rep = verify(plan.trajectory, boom, bay.points, bay.normals, geometry_stride=3)
     assert rep.ok, rep.summary()
+
+
+def test_the_bay_report_counts_the_detours_and_their_time(duct_plan):
+    """Each move that went round the duct is counted in its bay's report with its time (part
+    of the time between passes), and the report page shows them in the time budget."""
+    from sprayplan.report import _leaned_text
+
+    plan, cases, _ = duct_plan
+    taken = [sum(m.duration for m in moves) for _, moves in cases if moves]
+    b = plan.bays[0]
+    assert b.detours == len(taken) > 0
+    assert b.detour_s == pytest.approx(sum(taken), abs=1e-2)
+    assert b.detour_s < b.time_s - b.spray_time_s
+    assert b.as_dict()["detours"] == b.detours
+    assert "down the wall" in _leaned_text(b.as_dict()["leaned"])
 
 
 def test_no_rig_move_is_suggested_for_rock_behind_an_obstacle(boom, bay, duct_plan):
