@@ -315,9 +315,11 @@ def _detour(lim, prismatic: Sequence[bool], state: tuple, target: tuple, safe: n
     ends' joint midpoint or either end, with the telescope pulled in 0 to 2 m short of the
     shorter of the two ends; one end's first joints with the other's last (turn the wrist, then
     swing, or the other way round); pulled in, swung and pushed out again through two rest
-    poses; or the rest pose in the middle of the section (``safe``). Until the thirteenth
-    session only that last one was tried, a long swing to the section's centre and back (dusty
-    demo: 4-8 s where the direct move takes 1.2 s, around the duct's keep-off; docs/planner.md).
+    poses; or the rest pose in the middle of the section (``safe``); then, since the fourteenth
+    session, rest poses drawn at random (seeded), the ``DETOUR_TRIES`` quickest of
+    ``DETOUR_SAMPLES`` by their rest-to-rest time (``_rest_time``). Until the thirteenth session
+    only the middle pose was tried, a long swing to the section's centre and back (dusty demo:
+    4-8 s where the direct move takes 1.2 s, around the duct's keep-off; docs/planner.md).
     Returns None when none is clear.
     """
     zero = np.zeros(len(lim.names))
