@@ -224,6 +224,28 @@ def test_report_lists_what_the_planner_left_out_of_tolerance(run_dir, tmp_path):
     assert "spray off out of tolerance" in page and "185 samples, 0.19 m2 of passes (z 0.2-1.3 m)" in page
 
 
+def test_report_shows_the_detours_and_the_leans_down_the_wall(run_dir, tmp_path):
+    """`sprayplan report DIR` on a run whose plan went round an obstacle and leaned down behind it
+    (the dusty scene's duct): the time budget counts the detours, reachability the leans down."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("capture"))
+    m = json.loads((run / "metrics.json").read_text())
+    bay = m["plan"]["bays"][0]
+    assert bay["detours"] == 0 and all(e["toward"] == "up" for e in bay["leaned"])  # default: no obstacle
+    bay.update(detours=3, detour_s=9.4)
+    bay["leaned"] = [{"kind": "line", "angle_deg": 30.0, "toward": "down", "area_m2": 0.375,
+                      "x_range": [9.0, 10.0], "z_range": [6.0, 6.1]}] + bay["leaned"]
+    (run / "metrics.json").write_text(json.dumps(m))
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "report", str(run)], cwd=REPO, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    page = (run / "report.html").read_text()
+    assert "detours round obstacles" in page and "<td>3, 9 s</td>" in page
+    assert "(1 down the wall)" in page
+
+
 def _demo_of(name: str, out):
     """``sprayplan demo`` on the example scene ``name`` into ``out``; returns ``out``."""
     scene = REPO / f"sim/scenes/{name}.yaml"
