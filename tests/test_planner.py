@@ -187,6 +187,7 @@ def test_verifier_catches_a_too_fast_trajectory(boom, planned):
     assert rep.violations["velocity"] > 0 or rep.violations["consistency"] > 0
 
 
+@pytest.mark.slow  # 20-27 s on a 2-core machine (fourteenth session)
 def test_unreachable_bay_is_reported_with_a_suggestion(boom):
     near = synth_bay(7.575, 8.425, area_id=3)
     res = plan_areas([near], boom, SprayParams())
@@ -217,6 +218,7 @@ def test_from_where_the_plan_suggests_the_skipped_parts_are_reached(boom):
     assert there.area_m2 == pytest.approx(here.area_m2, rel=1e-6)
 
 
+@pytest.mark.slow  # 20-27 s on a 2-core machine (fourteenth session)
 def test_nothing_reachable_raises(boom):
     with pytest.raises(SprayplanError, match="nothing"):
         plan_areas([synth_bay(3.075, 3.925)], boom, SprayParams())
@@ -819,6 +821,7 @@ def test_clearance_skips_only_points_farther_than_its_cap(boom):
         assert one.tree.query(noz)[0] < one.cap
 
 
+@pytest.mark.slow  # 20-27 s on a 2-core machine (fourteenth session)
 def test_skip_out_of_tolerance_turns_the_spray_off_over_a_rock_boss_and_the_plan_verifies(boom, bay, planned):
     """A 15 cm rock boss on a wall: the samples over its edge would leave the standoff band."""
     from dataclasses import replace
