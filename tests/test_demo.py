@@ -206,42 +206,43 @@ def test_report_loads_in_headless_chromium(run_dir, tmp_path):
     assert img.std() > 20  # plots drawn, not a blank page
 
 
-def test_report_lists_what_the_planner_left_out_of_tolerance(run_dir, tmp_path):
-    """`sprayplan report DIR` on a run whose plan turned the spray off on rough rock."""
+def _report_after(run_dir, tmp_path, edit) -> str:
+    """``sprayplan report`` on a copy of the demo's run whose metrics.json ``edit(m)`` changed; the page."""
     import shutil
 
     run = tmp_path / "run"
     shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("capture"))
     m = json.loads((run / "metrics.json").read_text())
-    assert all(not b.get("out_of_tolerance") for b in m["plan"]["bays"])  # the default demo: option off
-    m["plan"]["bays"][0]["out_of_tolerance"] = [{"kind": "line", "samples": 185, "area_m2": 0.1851,
-                                                 "x_range": [9.1, 9.9], "z_range": [0.2, 1.3]}]
+    edit(m)
     (run / "metrics.json").write_text(json.dumps(m))
     r = subprocess.run([sys.executable, "-m", "sprayplan", "report", str(run)], cwd=REPO, capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    page = (run / "report.html").read_text()
+    return (run / "report.html").read_text()
+
+
+def test_report_lists_what_the_planner_left_out_of_tolerance(run_dir, tmp_path):
+    """`sprayplan report DIR` on a run whose plan turned the spray off on rough rock."""
+    def edit(m):
+        assert all(not b.get("out_of_tolerance") for b in m["plan"]["bays"])  # the default demo: option off
+        m["plan"]["bays"][0]["out_of_tolerance"] = [{"kind": "line", "samples": 185, "area_m2": 0.1851,
+                                                     "x_range": [9.1, 9.9], "z_range": [0.2, 1.3]}]
+
+    page = _report_after(run_dir, tmp_path, edit)
     assert "spray off out of tolerance" in page and "185 samples, 0.19 m2 of passes (z 0.2-1.3 m)" in page
 
 
 def test_report_shows_the_detours_and_the_leans_down_the_wall(run_dir, tmp_path):
     """`sprayplan report DIR` on a run whose plan went round an obstacle and leaned down behind it
     (the dusty scene's duct): the time budget counts the detours, reachability the leans down."""
-    import shutil
+    def edit(m):
+        bay = m["plan"]["bays"][0]
+        assert bay["detours"] == 0 and all(e["toward"] == "up" for e in bay["leaned"])  # default: no obstacle
+        bay.update(detours=3, detour_s=9.4)
+        bay["leaned"] = [{"kind": "line", "angle_deg": 30.0, "toward": "down", "area_m2": 0.375,
+                          "x_range": [9.0, 10.0], "z_range": [6.0, 6.1]}] + bay["leaned"]
 
-    run = tmp_path / "run"
-    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("capture"))
-    m = json.loads((run / "metrics.json").read_text())
-    bay = m["plan"]["bays"][0]
-    assert bay["detours"] == 0 and all(e["toward"] == "up" for e in bay["leaned"])  # default: no obstacle
-    bay.update(detours=3, detour_s=9.4)
-    bay["leaned"] = [{"kind": "line", "angle_deg": 30.0, "toward": "down", "area_m2": 0.375,
-                      "x_range": [9.0, 10.0], "z_range": [6.0, 6.1]}] + bay["leaned"]
-    (run / "metrics.json").write_text(json.dumps(m))
-    r = subprocess.run([sys.executable, "-m", "sprayplan", "report", str(run)], cwd=REPO, capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 0, r.stdout + r.stderr
-    page = (run / "report.html").read_text()
+    page = _report_after(run_dir, tmp_path, edit)
     assert "detours round obstacles" in page and "<td>3, 9 s</td>" in page
     assert "(1 down the wall)" in page
 
