@@ -21,7 +21,7 @@ RIG_MOVE_GAIN = 0.5  # the move is made only if it leaves at most this share of 
 PATCH_MIN_GAIN = 0.02  # a touch-up of measured thin patches is kept when it lifts the measured share this much
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
-__all__ = ["bays_along_axis", "run_demo", "rock_surface", "shifted_areas", "touch_up_areas"]
+__all__ = ["bays_along_axis", "rock_surface", "run_demo", "shifted_areas", "thickness_unmeasured", "touch_up_areas"]
 
 
 def rock_surface(tunnel, T_base_world: np.ndarray, mesh_normals: bool = False
@@ -53,6 +53,50 @@ def bays_along_axis(bays, T_base_world: np.ndarray) -> tuple[np.ndarray, list[tu
     axis = T_base_world[:3, :3] @ np.array([1.0, 0.0, 0.0])
     return axis, [tuple(float(axis @ (T_base_world @ [x, 0.0, 0.0, 1.0])[:3]) for x in (x0, x1))
                   for x0, x1 in bays]
+
+
+def thickness_unmeasured(areas, measured: np.ndarray, params, cell: float = 0.1) -> list[dict]:
+    """Per bay, the rock the thickness check has no reading of: ``area``, ``area_m2``, ``z_range``.
+
+    ``measured``: the thickness at every point of the areas, in order (NaN where the second scan
+    gives none). The bay's rock between its flange faces is binned in ``cell`` squares of its own
+    (x, s) surface, as the look-again's test of what the first scan left unmeasured
+    (``planner.rescan.unobserved_cells``): a cell is unmeasured where fewer than 3 points within
+    2 sigma_ref have a reading. That is rock behind an obstacle or unseen from every capture:
+    neither the touch-up nor this report knows its thickness. (The strips under the flanges are
+    the seam passes' part: no scan sees them.) ``z_range`` is null where all is measured.
+    """
+    from scipy.spatial import cKDTree
+
+    from planner.plan import _arch_coordinates
+    from planner.surface import fit_surface
+
+    out, i0 = [], 0
+    for a in areas:
+        m = np.asarray(measured[i0:i0 + len(a.points)], float)
+        i0 += len(a.points)
+        surf = fit_surface(a.points, a.normals, a.arch_planes)
+        c0, c1 = _arch_coordinates(a, surf)
+        x0, x1 = sorted((c0, c1))
+        xs = np.arange(x0 + params.overrun + 0.5 * cell, x1 - params.overrun, cell)
+        ss = np.arange(surf.s_range[0] + 0.5 * cell, surf.s_range[1], cell)
+        none = np.zeros(0, bool)
+        P = np.zeros((0, 3))
+        if len(xs) and len(ss):
+            X, S = np.meshgrid(xs, ss, indexing="ij")
+            P, _ = surf.sample(X.ravel(), S.ravel(), max(params.sigma_ref, 2 * params.sample_step))
+            ok = np.isfinite(m)
+            if ok.sum():
+                n = cKDTree(a.points[ok]).query_ball_point(P, 2 * params.sigma_ref, return_length=True)
+            else:
+                n = np.zeros(len(P), int)
+            none = n < 3
+        z = P[none, 2]
+        # the cells' share of the rock between the flange faces (whole cells overhang its edges)
+        m2 = float(none.mean()) * (x1 - x0 - 2 * params.overrun) * surf.profile_length if len(none) else 0.0
+        out.append({"area": int(a.id), "area_m2": round(m2, 3),
+                    "z_range": [round(float(z.min()), 2), round(float(z.max()), 2)] if len(z) else None})
+    return out
 
 
 def touch_up_areas(points: np.ndarray, normals: np.ndarray, measured: np.ndarray, target: float,
@@ -297,6 +341,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         out_d: dict = {"measured_points": int(ok.sum()),
                        "measured_median_error_mm": round(float(np.median(err)) * 1e3, 2) if len(err) else None,
                        "measured_p95_error_mm": round(float(np.percentile(err, 95)) * 1e3, 2) if len(err) else None,
+                       "thickness_unmeasured": thickness_unmeasured(areas, measured, params),
                        "touch_up_areas": len(t_areas), "deficit_m": round(deficit, 4)}
         from planner.coverage import Coverage, deposit, nozzle_poses
         from planner.seams import plan_seam_passes

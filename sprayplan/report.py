@@ -254,6 +254,18 @@ def build_report(run_dir: str | Path) -> str:
                      + ("Kept in the touch-up." if kept else f"Not planned: {loop['seam_error']}")
                      + "</p>" + _table(srows, ["bay", "arch x m", "pass x m", "speed m/s", "short at the middle mm",
                                                "strip within 10 % (predicted)"]))
+    blind = loop.get("thickness_unmeasured")
+    if blind is not None and not any(u["area_m2"] > 0 for u in blind):
+        parts.append("<h2>Thickness check: rock without a reading</h2><p>None: the second scan measured the "
+                     "thickness over every bay's rock between the flanges.</p>")
+    elif blind:
+        brows = [[u["area"], f"{u['area_m2']:.2f}",
+                  f"{u['z_range'][0]:.1f}-{u['z_range'][1]:.1f}" if u.get("z_range") else "-"] for u in blind]
+        parts.append("<h2>Thickness check: rock without a reading</h2><p>The second scan measured no thickness "
+                     "there (rock behind an obstacle, or unseen from every capture): neither the touch-up nor "
+                     "this page knows how thick the lining is; check it by hand. The strips under the flanges "
+                     "are left out (no scan sees them; the seam passes above cover them).</p>"
+                     + _table(brows, ["bay", "unmeasured m2", "z m"]))
     parts.append("<h2>Closed loop (second scan, measured thickness, touch-up)</h2><pre>"
                  + html.escape(json.dumps(loop, indent=1)) + "</pre>")
     if "interlock" in metrics:

@@ -165,3 +165,35 @@ def test_the_rock_areas_hold_the_volume_sprayed_on_overbroken_rock():
     assert np.all(np.abs(np.array(held) - 1) < 0.03), held
     print("volume held over the rock areas / the design cells:", np.round(held, 3), np.round(held_design, 3))
     assert np.median(held_design) < 0.97, held_design  # the design cells miss the rock's extra area
+
+
+def test_the_thickness_check_reports_the_rock_it_has_no_reading_of():
+    """Rock the second scan does not measure (behind an obstacle) is reported per bay, with its
+    height: neither the touch-up nor the report knows how thick the lining is there."""
+    from planner import SprayParams
+    from planner.surface import fit_surface
+    from sprayplan.pipeline import thickness_unmeasured
+    from tests.planner_data import synth_bay
+
+    params = SprayParams()
+    a0, a1 = synth_bay(9.075, 9.925, area_id=0), synth_bay(10.075, 10.925, area_id=1, seed=1)
+    whole = np.ones(len(a0.points) + len(a1.points))
+    rep = thickness_unmeasured([a0, a1], whole, params)
+    assert [r["area"] for r in rep] == [0, 1]
+    assert all(r["area_m2"] == 0.0 and r["z_range"] is None for r in rep)
+    # no reading over 1.5 m of the second bay's left crown, across the bay between its flanges
+    surf = fit_surface(a1.points, a1.normals, a1.arch_planes)
+    s0 = surf.s_apex - 3.0
+    hole = np.abs(surf.s_of_point - s0) < 0.75
+    m = whole.copy()
+    m[len(a0.points):][hole] = np.nan
+    rep = thickness_unmeasured([a0, a1], m, params)
+    assert rep[0]["area_m2"] == 0.0  # the first bay's readings are its own
+    # 1.5 m less the 0.3 m within which the readings beside it still count, at each edge, times the
+    # 0.85 m between the flange faces
+    assert 0.6 < rep[1]["area_m2"] < 1.0, rep[1]
+    z = surf.points[hole, 2]
+    assert z.min() - 0.1 < rep[1]["z_range"][0] < rep[1]["z_range"][1] < z.max() + 0.1
+    # a bay without one reading is unmeasured all over
+    rep = thickness_unmeasured([a0], np.full(len(a0.points), np.nan), params)
+    assert 0.85 * 21.0 * 0.9 < rep[0]["area_m2"] < 0.85 * 21.7, rep[0]

@@ -36,6 +36,14 @@ def test_demo_writes_every_file(run_dir):
         before_m, after_m = loop["patches_predicted_on_measured"]
         assert 0 <= before_m <= 1 and 0 <= after_m <= 1
         assert ("patches_rejected" in loop) == (after_m < before_m + PATCH_MIN_GAIN)
+    # the rock the thickness check has no reading of, per bay (the default scene: none, its look
+    # again sees the far crown), never more than the bay
+    blind = loop["thickness_unmeasured"]
+    bays_planned = m["plan"]["bays"]
+    assert [u["area"] for u in blind] == [b["area_id"] for b in bays_planned]
+    for u, b in zip(blind, bays_planned, strict=True):
+        assert 0.0 <= u["area_m2"] <= b["area_m2"]
+        assert (u["z_range"] is None) == (u["area_m2"] == 0.0)
     # a touch-up the closed loop keeps is written for the rig to run; none, no file
     kept = bool(m["closed_loop"].get("touch_up_time_s"))
     assert (run_dir / "trajectory_touch_up.json").is_file() == kept
@@ -245,6 +253,17 @@ def test_report_shows_the_detours_and_the_leans_down_the_wall(run_dir, tmp_path)
     page = _report_after(run_dir, tmp_path, edit)
     assert "detours round obstacles" in page and "<td>3, 9 s</td>" in page
     assert "(1 down the wall)" in page
+
+
+def test_report_shows_the_rock_the_thickness_check_could_not_read(run_dir, tmp_path):
+    """`sprayplan report DIR` on a run whose second scan left rock unmeasured (the dusty scene: 0.31
+    m^2 behind its duct, z 6.0-6.5 m): the page says where, for a check by hand."""
+    def edit(m):
+        m["closed_loop"]["thickness_unmeasured"][-1] = {"area": 2, "area_m2": 0.31, "z_range": [6.04, 6.47]}
+
+    page = _report_after(run_dir, tmp_path, edit)
+    assert "Thickness check: rock without a reading" in page
+    assert "<td>2</td><td>0.31</td><td>6.0-6.5</td>" in page
 
 
 def _demo_of(name: str, out):
