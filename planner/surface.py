@@ -7,6 +7,7 @@ not by an assumed cylinder, so that overbreak and real profiles are followed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,8 @@ from scipy.spatial import cKDTree
 from kinematics.errors import BadInput
 
 __all__ = ["ProfileSurface", "fit_surface"]
+
+FOOT_DEPTH = 0.05  # [m] past a cut corner, points this near the wall's line (and facing as it) are wall
 
 
 @dataclass(frozen=True)
@@ -261,8 +264,20 @@ def fit_surface(points: np.ndarray, normals: np.ndarray, arch_planes: np.ndarray
     # A corner at an end (the foot running into the floor) is cut from the profile: past the
     # cut the profile continues straight along the wall, over the area's whole s range.
     _, _, keep = _cut_corners(s_nodes, med)
-    return ProfileSurface(axis, u, w, s_pts, P @ axis, (0.0, float(s_pts.max())),
+    surf = ProfileSurface(axis, u, w, s_pts, P @ axis, (0.0, float(s_pts.max())),
                           float(np.clip(s_apex, 0.0, s_pts.max())), P, N, s_nodes[keep], med[keep])
+    # The lining ends where its wall does: past a cut corner only the points on the wall's
+    # continuation (facing as the wall does, near its line) extend it, not the floor's. Until
+    # the fifteenth session every point did, and a strip of floor at a foot carried the profile
+    # on down the wall's line, 0.1-0.3 m under the floor (large_overbreak's first two bays: 0.36
+    # and 0.46 m of phantom profile, 2 % of their area, planned and sprayed onto no rock).
+    prof, nrm = surf.profile_at(s_pts)
+    depth = np.sum((c - prof) * nrm, axis=1)
+    faces = np.sum(n2 * nrm, axis=1) > 0.5
+    beyond = (s_pts < surf.profile_s[0]) | (s_pts > surf.profile_s[-1])
+    on = ~beyond | (faces & (np.abs(depth) < FOOT_DEPTH))
+    lo, hi = float(s_pts[on].min()), float(s_pts[on].max())
+    return dataclasses.replace(surf, s_range=(lo, hi), s_apex=float(np.clip(s_apex, lo, hi)))
 
 
 def _bridge_gaps(med: np.ndarray, tmid: np.ndarray, bin_width: float,

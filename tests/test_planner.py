@@ -32,6 +32,31 @@ def test_surface_fit_recovers_profile_length(bay):
     assert top[2] > 7.9  # the apex is the crown top
 
 
+def test_a_strip_of_floor_at_a_foot_does_not_carry_the_profile_under_the_floor(bay):
+    """Perception lets in a strip of floor beside a wall's foot. The lining ends where the wall
+    does: until the fifteenth session every point beyond the cut corner extended the profile
+    along the wall's line, 0.4 m under the floor for a 0.4 m strip, and the comb sprayed it
+    (large_overbreak's first bays: 2.4 % of the area planned on phantom wall)."""
+    import dataclasses
+
+    base = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    rng = np.random.default_rng(5)
+    n = 1500
+    wall_y = bay.points[bay.points[:, 2] < 0.3, 1]
+    y_foot = float(np.median(wall_y[wall_y > 0]))  # the left wall's foot (y > 0)
+    floor = np.c_[rng.uniform(*bay.arch_x, n), y_foot - rng.uniform(0.02, 0.4, n), rng.normal(0, 0.005, n)]
+    up = np.tile([0.0, 0.0, 1.0], (n, 1))
+    with_floor = dataclasses.replace(bay, points=np.r_[bay.points, floor], normals=np.r_[bay.normals, up])
+    surf = fit_surface(with_floor.points, with_floor.normals, with_floor.arch_planes)
+    ends, _ = surf.profile_at(np.array(surf.s_range))
+    # the profile's ends stay on the walls, at the floor (within the rock's noise), as without the strip
+    assert ends[:, 1].min() > -0.05, ends
+    assert surf.profile_length == pytest.approx(base.profile_length, abs=0.05)
+    # and the foot of a wall the scan saw down to the floor is kept: the bay's lowest points
+    low = bay.points[:, 2].min()
+    assert ends[:, 1].min() < low + 0.05
+
+
 def test_raster_order_bottom_up_zigzag_layers(bay):
     p = SprayParams()
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
