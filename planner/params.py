@@ -29,7 +29,9 @@ class SprayParams:
         foot_overrun_factor: how far the lowest line of each wall aims past the area's foot,
             in units of sigma_ref. A comb of Gaussian lines reaches its full thickness only
             about 1.3 sigma inside its last line: the comb ends this far out so that the foot
-            is within 10 % of the target.
+            is within 10 % of the target. The foot is where the area's wall meets the floor
+            (``fit_surface``); 0.75 (0.11 m) since the fifteenth session, 2/3 before, when a
+            strip of floor points had carried the profile on under the floor.
         seam_overlap_factor: how far the lines run past the middle of an arch that ends the
             job, onto the neighbouring lining, in units of sigma_ref (shared arches inside the
             job need none: both bays' lines meet there).
@@ -75,7 +77,7 @@ class SprayParams:
     max_angle_deg: float = 10.0
     spacing_factor: float = 2.5
     overrun: float = 0.075
-    foot_overrun_factor: float = 2 / 3
+    foot_overrun_factor: float = 0.75
     seam_overlap_factor: float = 0.0
     spray_turnarounds: bool = True
     embed_arches: bool = True

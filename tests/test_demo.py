@@ -256,14 +256,14 @@ def test_report_shows_the_detours_and_the_leans_down_the_wall(run_dir, tmp_path)
 
 
 def test_report_shows_the_rock_the_thickness_check_could_not_read(run_dir, tmp_path):
-    """`sprayplan report DIR` on a run whose second scan left rock unmeasured (the dusty scene: 0.31
+    """`sprayplan report DIR` on a run whose second scan left rock unmeasured (the dusty scene: 0.36
     m^2 behind its duct, z 6.0-6.5 m): the page says where, for a check by hand."""
     def edit(m):
-        m["closed_loop"]["thickness_unmeasured"][-1] = {"area": 2, "area_m2": 0.31, "z_range": [6.04, 6.47]}
+        m["closed_loop"]["thickness_unmeasured"][-1] = {"area": 2, "area_m2": 0.36, "z_range": [6.04, 6.48]}
 
     page = _report_after(run_dir, tmp_path, edit)
     assert "Thickness check: rock without a reading" in page
-    assert "<td>2</td><td>0.31</td><td>6.0-6.5</td>" in page
+    assert "<td>2</td><td>0.36</td><td>6.0-6.5</td>" in page
 
 
 def _demo_of(name: str, out):

@@ -38,7 +38,7 @@ def add_spray_args(p: argparse.ArgumentParser) -> None:
              "layer_max": "thickest layer [m] (0.07)", "max_angle_deg": "off the normal [deg] (10)",
              "spacing_factor": "line spacing / sigma_ref (2.5)", "dt": "sample period [s] (0.02)",
              "overrun": "half an arch flange: lines run that far past the bay edge [m] (0.075)",
-             "foot_overrun_factor": "how far the line comb runs past each foot, / sigma_ref (0.667)",
+             "foot_overrun_factor": "how far the line comb runs past each foot, / sigma_ref (0.75)",
              "seam_overlap_factor": "how far lines run past an arch that ends the job, / sigma_ref (0)",
              "seam_embed_factor": "extra an arch that ends the job gets from its embed pass (1.4)",
              "embed_speed": "nozzle speed of the arch-embedding passes [m/s] (0.3)",
