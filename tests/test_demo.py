@@ -293,7 +293,8 @@ def test_inclined_demo_looks_again_and_finds_every_bay(tmp_path):
     """The inclined sweep's images hold the second and third bays only. The second selection
     between the merged planes fills their lower walls with LiDAR points, but no camera saw them:
     the demo looks there again, and that view shows the first bay too (measured: 3 of 3 bays,
-    91.0 / 99.6 / 90.5 % within +-10 %, efficiency 0.911; without the look, 0 % on the first)."""
+    90.1 / 99.8 / 91.6 % within +-10 %, efficiency 0.919, fifteenth session; without the look,
+    0 % on the first)."""
     out = _demo_of("inclined", tmp_path / "inclined")
     m = json.loads((out / "metrics.json").read_text())
     p = m["perception"]
@@ -312,7 +313,7 @@ def test_large_overbreak_demo_moves_the_rig_where_the_first_bay_is_reached(tmp_p
     rig there before spraying (0.03 m^2 left) and plans and sprays everything from there. Its
     files are then in the moved base_link: the thickness recomputed from trajectory.json (and
     the touch-up) alone agrees with thickness.ply, on the first bay, which the move serves
-    (measured before / after the touch-up 86.9 / 94.2 % within +-10 %; tenth session, before the
+    (measured before / after the touch-up 86.2 / 93.7 % within +-10 %; tenth session, before the
     areas' normals were the rock's planes: 1.53 m^2 from 1.0 m back, 80.5 / 89.4 %)."""
     from perception.io import read_ply
 
