@@ -56,19 +56,26 @@ class UnobservedPatch:
 
 
 def unobserved_cells(area: SprayArea, surf: ProfileSurface, ax: tuple[float, float], params: SprayParams,
-                     cell: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     cell: float = 0.1, measuring: np.ndarray | None = None, over_arches: bool = True
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(surface points (M, 3), normals (M, 3), unmeasured (M,) bool) of the bay's (x, s) cells.
 
     ax: the bay's rock edges along the surface axis (half a flange inside the arch planes); the
-    grid runs ``overrun`` past them, over half of each arch, like the bay's lining.
+    grid runs ``overrun`` past them, over half of each arch, like the bay's lining (only between
+    them with ``over_arches`` False). A cell is unmeasured where fewer than 3 of ``measuring``
+    (default the area's points) lie within 2 sigma_ref of it.
     """
-    xs = np.arange(ax[0] - params.overrun + 0.5 * cell, ax[1] + params.overrun, cell)
+    reach = params.overrun if over_arches else 0.0
+    xs = np.arange(ax[0] - reach + 0.5 * cell, ax[1] + reach, cell)
     ss = np.arange(surf.s_range[0] + 0.5 * cell, surf.s_range[1], cell)
     if not len(xs) or not len(ss):
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
     X, S = np.meshgrid(xs, ss, indexing="ij")
     P, N = surf.sample(X.ravel(), S.ravel(), max(params.sigma_ref, 2 * params.sample_step))
-    n = cKDTree(area.points).query_ball_point(P, 2 * params.sigma_ref, return_length=True)
+    pts = area.points if measuring is None else measuring
+    if not len(pts):
+        return P, N, np.ones(len(P), bool)
+    n = cKDTree(pts).query_ball_point(P, 2 * params.sigma_ref, return_length=True)
     return P, N, n < 3
 
 

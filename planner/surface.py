@@ -262,7 +262,7 @@ def fit_surface(points: np.ndarray, normals: np.ndarray, arch_planes: np.ndarray
     heights = med @ np.array([0.0, 1.0])  # w coordinate of the profile
     s_apex = float(s_nodes[int(np.argmax(heights))])
     # A corner at an end (the foot running into the floor) is cut from the profile: past the
-    # cut the profile continues straight along the wall, over the area's whole s range.
+    # cut the profile continues straight along the wall, as far as the wall's points reach.
     _, _, keep = _cut_corners(s_nodes, med)
     surf = ProfileSurface(axis, u, w, s_pts, P @ axis, (0.0, float(s_pts.max())),
                           float(np.clip(s_apex, 0.0, s_pts.max())), P, N, s_nodes[keep], med[keep])

@@ -59,16 +59,16 @@ def thickness_unmeasured(areas, measured: np.ndarray, params, cell: float = 0.1)
     """Per bay, the rock the thickness check has no reading of: ``area``, ``area_m2``, ``z_range``.
 
     ``measured``: the thickness at every point of the areas, in order (NaN where the second scan
-    gives none). The bay's rock between its flange faces is binned in ``cell`` squares of its own
-    (x, s) surface, as the look-again's test of what the first scan left unmeasured
-    (``planner.rescan.unobserved_cells``): a cell is unmeasured where fewer than 3 points within
-    2 sigma_ref have a reading. That is rock behind an obstacle or unseen from every capture:
-    neither the touch-up nor this report knows its thickness. (The strips under the flanges are
+    gives none). The look-again's test of what the first scan left unmeasured
+    (``planner.rescan.unobserved_cells``) over the bay's rock between its flange faces, with the
+    points that have a reading as the measuring ones: a ``cell`` square of the bay's own (x, s)
+    surface is unmeasured where fewer than 3 of them lie within 2 sigma_ref. That is rock behind
+    an obstacle or unseen from every capture: neither the touch-up nor this report knows its
+    thickness. (The strips under the flanges are
     the seam passes' part: no scan sees them.) ``z_range`` is null where all is measured.
     """
-    from scipy.spatial import cKDTree
-
     from planner.plan import _arch_coordinates
+    from planner.rescan import unobserved_cells
     from planner.surface import fit_surface
 
     out, i0 = [], 0
@@ -77,23 +77,12 @@ def thickness_unmeasured(areas, measured: np.ndarray, params, cell: float = 0.1)
         i0 += len(a.points)
         surf = fit_surface(a.points, a.normals, a.arch_planes)
         c0, c1 = _arch_coordinates(a, surf)
-        x0, x1 = sorted((c0, c1))
-        xs = np.arange(x0 + params.overrun + 0.5 * cell, x1 - params.overrun, cell)
-        ss = np.arange(surf.s_range[0] + 0.5 * cell, surf.s_range[1], cell)
-        none = np.zeros(0, bool)
-        P = np.zeros((0, 3))
-        if len(xs) and len(ss):
-            X, S = np.meshgrid(xs, ss, indexing="ij")
-            P, _ = surf.sample(X.ravel(), S.ravel(), max(params.sigma_ref, 2 * params.sample_step))
-            ok = np.isfinite(m)
-            if ok.sum():
-                n = cKDTree(a.points[ok]).query_ball_point(P, 2 * params.sigma_ref, return_length=True)
-            else:
-                n = np.zeros(len(P), int)
-            none = n < 3
+        ax = (c0 + params.overrun, c1 - params.overrun)
+        P, _, none = unobserved_cells(a, surf, ax, params, cell, measuring=a.points[np.isfinite(m)],
+                                      over_arches=False)
         z = P[none, 2]
         # the cells' share of the rock between the flange faces (whole cells overhang its edges)
-        m2 = float(none.mean()) * (x1 - x0 - 2 * params.overrun) * surf.profile_length if len(none) else 0.0
+        m2 = float(none.mean()) * (ax[1] - ax[0]) * surf.profile_length if len(none) else 0.0
         out.append({"area": int(a.id), "area_m2": round(m2, 3),
                     "z_range": [round(float(z.min()), 2), round(float(z.max()), 2)] if len(z) else None})
     return out
