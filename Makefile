@@ -15,8 +15,14 @@ demo: $(STAMP)
 	$(BIN)/sprayplan demo --out out/demo
 	@echo "report: out/demo/report.html"
 
+# The suite runs in test files spread over up to 4 processes (pytest-xdist), each with one
+# numerical thread: on 2 cores that took 7 min 17 s against 11 min 5 s in one process with
+# the libraries' own threads (sixteenth session, the same 2-core machine).
+TEST_JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
+ONE_THREAD := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 test: $(STAMP) testdeps
-	@$(BIN)/python -m pytest; rc=$$?; \
+	@$(ONE_THREAD) $(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
 
 bench: $(STAMP)
