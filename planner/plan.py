@@ -573,6 +573,11 @@ def _embed_side(sp, surf, ax: tuple[float, float]) -> tuple[tuple[bool, int], np
              int(np.median(sp.surface @ surf.axis) > 0.5 * (ax[0] + ax[1]))), s_pass)
 
 
+def _piece(sp: SprayPass, a: int, b: int) -> SprayPass:
+    """Samples ``a`` to ``b`` (exclusive) of a pass, as a pass of its own."""
+    return SprayPass(sp.area_id, sp.kind, sp.layer, sp.surface[a:b], sp.normals[a:b], sp.speed, sp.s, sp.tilt_dir)
+
+
 def _widen_strips(sp: SprayPass, axis: np.ndarray, extra: list[float]) -> SprayPass:
     """A first-layer line shortened at its low-x / high-x end by ``extra`` [m] each (at most a third of it).
 
@@ -842,6 +847,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         use = [p for p in passes if p.kind != "fallback"]
         fallback: dict | None = None  # full-length first-layer lines, made when an embed pass fails
         queue = list(use)
+        pieces: list[SprayPass] = []  # stretches of seam passes, planned on their own
         while queue:
             sp = queue.pop(0)
             ends: list[int] = []  # the arch ends where this first-layer line takes over the embed strip
@@ -873,6 +879,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                                    if e not in ends else 0.0 for e in (0, 1)])
             side_of = None  # an embed pass's _embed_side, found when first needed
             best = None
+            allowed = None  # the most a tilt within the allowed angle reaches, and its runs
+            piece = any(q is sp for q in pieces)
             base_tilts = [(_EMBED_LEAN * m_a, 1.0)] if sp.kind == "embed" else \
                 [(t, 1.0) for t in tilts + leans] + [(t, -1.0) for t in leans]
             for tilt, up in base_tilts:
@@ -896,9 +904,33 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 covered = sum(r[1] - r[0] for r in runs)
                 if best is None or covered > best[0]:
                     best = (covered, tilt, O_noz, runs, up)
+                if tilt <= m_a and (allowed is None or covered > allowed[0]):
+                    allowed = (covered, runs)
                 if covered == len(O_noz):
                     break
             covered, tilt, O_noz, runs, up = best
+            split = allowed if allowed is not None and allowed[0] > 0 else (covered, runs)
+            if sp.kind == "line" and not math.isfinite(sp.s) and not piece and 0 < split[0] < len(O_noz):
+                # A seam pass runs along the profile, a whole wall at one tilt. Where no tilt
+                # within the allowed angle reaches all of it (a foot near the rig), one lean
+                # for the whole wall sprayed 8 m of wall 15 deg off its normal for a foot's
+                # sake, and on large_overbreak's first bay left a foot and 1 m of the other wall
+                # unreached even so. The pass is planned again stretch by stretch instead (what
+                # the allowed angle reaches, and what it does not), each with the least tilt or
+                # lean that reaches it, foot first. Each stretch costs a move (2-3 s): embed
+                # passes are not split so, because the lines take over the strip where an embed
+                # pass misses (split, the dusty demo's plan efficiency fell 0.902 -> 0.890), and
+                # nothing else lays a seam pass's strip.
+                ok = np.zeros(len(O_noz), bool)
+                for r0, r1, _ in split[1]:
+                    ok[r0:r1] = True
+                cuts = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
+                bounds = [0, *cuts.tolist(), len(ok)]
+                new = [_piece(sp, a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b - a >= 2]
+                pieces.extend(new)
+                queue[:0] = new
+                total_passes += len(new) - 1
+                continue
             lean_deg = round(math.degrees(tilt), 3) if tilt > m_a + 1e-9 else 0.0
             mask = np.zeros(len(O_noz), bool)
             if sp.kind == "line" and sp.layer not in speeds:

@@ -71,6 +71,31 @@ def test_a_seam_pass_fills_the_strip_behind_the_flange_the_comb_leaves_thin(boom
         assert inside(after) > inside(before) + 0.1
 
 
+def test_a_seam_pass_leans_only_where_the_allowed_angle_does_not_reach(boom, job):
+    """Near the rig, the seam pass outside the low-x arch reaches neither wall's foot within the
+    allowed angle. It leans up the wall there and nowhere else; until the sixteenth session one
+    lean (15 deg) took the whole wall, 8 m of it, for the foot's sake."""
+    bay, res = job
+    p = SprayParams()
+    O, A, _ = nozzle_poses(res.trajectory, boom)
+    seams = [s for s in seam_passes([bay], O, A, res.trajectory.dt, p) if s.outward < 0]
+    p3 = p.replace(embed_arches=False, overrun=0.0, foot_overrun_factor=0.0, spray_turnarounds=False)
+    r3 = plan_areas([bay], boom, p3, raster=seam_raster(seams))
+    b = r3.bays[0]
+    assert b.unreachable_m2 == 0 and b.leaned
+    assert all(e["z_range"][1] < 0.5 and e["toward"] == "up" for e in b.leaned), b.leaned
+    traj = r3.trajectory
+    leaned_s = sum(t1 - t0 for t0, t1, _ in traj.leaned)
+    assert 0 < leaned_s < 0.1 * traj.duration, (leaned_s, traj.duration)
+    Os, As, _ = nozzle_poses(traj, boom)
+    aim = Os + p.standoff * As
+    for side in (1.0, -1.0):  # each wall is sprayed down to its foot
+        assert aim[np.sign(aim[:, 1]) == side, 2].min() < 0.1
+    rep = verify(traj, boom, bay.points, bay.normals, geometry_stride=3)
+    for k in ("position", "velocity", "acceleration", "jerk", "keep_off"):
+        assert rep.violations[k] == 0, rep.summary()
+
+
 def test_no_seam_pass_where_one_cannot_make_the_strip_more_even(boom, job):
     bay, res = job
     O, A, _ = nozzle_poses(res.trajectory, boom)
