@@ -29,6 +29,11 @@ from planner.surface import ProfileSurface, fit_surface
 __all__ = ["SeamPass", "job_end_arches", "plan_seam_passes", "seam_passes", "seam_raster"]
 
 _OFFSETS = (0.0, 0.5, 1.0, 1.5)  # pass offsets outside the arch's middle tried, in sigma_ref
+# The lowest stretch of each wall, in sigma_ref along the profile, that may take its own speed:
+# the job's embed passes miss the feet near the rig, and the corner between the end arch and
+# the floor lacks more than the rest of the strip (dusty demo: 47-53 mm at the arch's middle
+# below z 0.4 m, 65-74 mm above it).
+_FOOT = 4.0
 
 
 @dataclass(frozen=True)
@@ -42,6 +47,9 @@ class SeamPass:
         speed: nozzle speed [m/s]; within_before, within_after: predicted share of the strip
             (the arch's middle to ``depth`` inside it) within +-10 % of the target.
         lack_mm: the strip's median lack at the arch's middle before the pass [mm].
+        foot_speeds: speeds over the lowest ``_FOOT`` sigma_ref of the profile at its low-s
+            and its high-s foot [m/s] (``speed`` where the foot needs no speed of its own).
+        foot: that stretch's length along the profile [m].
     """
 
     area_id: int
@@ -52,11 +60,15 @@ class SeamPass:
     within_before: float
     within_after: float
     lack_mm: float
+    foot_speeds: tuple[float, float] | None = None
+    foot: float = 0.0
 
     def as_dict(self) -> dict:
         """JSON-ready summary (metrics.json's ``closed_loop.seam_passes``)."""
+        feet = self.foot_speeds or (self.speed, self.speed)
         return {"area": self.area_id, "arch_x": round(self.arch_x, 3), "pass_x": round(self.x, 3),
-                "speed_m_s": round(self.speed, 4), "lack_mm": round(self.lack_mm, 1),
+                "speed_m_s": round(self.speed, 4), "foot_speeds_m_s": [round(v, 4) for v in feet],
+                "foot_m": round(self.foot, 3), "lack_mm": round(self.lack_mm, 1),
                 "predicted_within_10pct": [round(self.within_before, 4), round(self.within_after, 4)]}
 
 
@@ -127,8 +139,30 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
         # band's lower edge, and what the model does not see (large_overbreak's end arch: 91-93
         # mm on the rock for 98 % predicted within) took it under
         best = min((t for t in tried if t[0] >= top - tolerance), key=lambda t: (t[3], -t[2]))
+        d, v_main = best[1], best[2]
+        shape = np.exp(-((rows + d) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
+        t1 = t0 + (q / v_main) * shape[:, None]
+        # Each wall's foot may take a speed of its own (a stop between the two, 2-3 s): where,
+        # on the foot's stretch alone, another speed lifts the share within +-10 % by
+        # ``min_gain`` or more, of those within ``tolerance`` of the best the one whose median
+        # lies nearest the target.
+        foot = _FOOT * sig
+        feet = []
+        for m in (s < surf.s_range[0] + foot, s > surf.s_range[1] - foot):
+            v_foot = v_main
+            if m.any():
+                own = _within(t1[:, m], W[:, m], T)
+                cand = [(_within(t0[:, m] + (q / v) * shape[:, None], W[:, m], T), v,
+                         abs(float(np.median(t0[:, m] + (q / v) * shape[:, None])) - T))
+                        for v in np.geomspace(params.min_speed, params.max_speed, 60)]
+                top_f = max(c_[0] for c_ in cand)
+                if top_f >= own + min_gain:
+                    v_foot = min((c_ for c_ in cand if c_[0] >= top_f - tolerance), key=lambda c_: (c_[2], -c_[1]))[1]
+                    t1[:, m] = t0[:, m] + (q / v_foot) * shape[:, None]
+            feet.append(float(v_foot))
         lack = float(np.median(T - t0[0])) * 1e3
-        out.append(SeamPass(areas[i].id, c + outward * best[1], c, outward, best[2], base, best[0], lack))
+        out.append(SeamPass(areas[i].id, c + outward * d, c, outward, v_main, base, _within(t1, W, T), lack,
+                            (feet[0], feet[1]), foot))
     return out
 
 
@@ -139,7 +173,8 @@ def _within(t: np.ndarray, W: np.ndarray, target: float) -> float:
 def seam_raster(seams: Sequence[SeamPass]):
     """A raster for ``plan_areas``: each seam pass along the profile, each wall from its foot up.
 
-    Each seam of an area is its own layer, so that its speed is its own.
+    Each seam of an area is its own layer, so that its speed is its own, and so is each foot's
+    stretch that takes a speed of its own.
     """
     by_area: dict[int, list[SeamPass]] = {}
     for sp in seams:
@@ -151,14 +186,20 @@ def seam_raster(seams: Sequence[SeamPass]):
         ns = max(int(np.ceil(surf.profile_length / step)), 1) + 1
         s_line = np.linspace(surf.s_range[0], surf.s_range[1], ns)
         out = []
-        for layer, seam in enumerate(by_area.get(area_id, [])):
-            for side in (s_line[s_line <= surf.s_apex], s_line[s_line > surf.s_apex][::-1]):
+        for k, seam in enumerate(by_area.get(area_id, [])):
+            feet = seam.foot_speeds or (seam.speed, seam.speed)
+            for j, side in enumerate((s_line[s_line <= surf.s_apex], s_line[s_line > surf.s_apex][::-1])):
                 if len(side) < 2:
                     continue
                 P, N = surf.sample(np.full(len(side), seam.x), side, max(params.sigma_ref, 2 * step),
                                    2 * params.sigma_ref)
                 P, N = _smooth(P, N, step, max(params.smoothing, params.sigma_ref))
-                out.append(SprayPass(area_id, "line", layer, P, N, seam.speed, float("nan")))
+                # the foot's stretch at its own speed (its own layer: a layer keeps one speed)
+                n_foot = int(np.count_nonzero(np.abs(side - side[0]) < seam.foot)) if feet[j] != seam.speed else 0
+                if n_foot >= 2 and len(side) - n_foot >= 2:
+                    out.append(SprayPass(area_id, "line", 3 * k + 1 + j, P[:n_foot], N[:n_foot], feet[j], float("nan")))
+                    P, N = P[n_foot:], N[n_foot:]
+                out.append(SprayPass(area_id, "line", 3 * k, P, N, seam.speed, float("nan")))
         return out
 
     return raster

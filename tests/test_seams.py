@@ -96,6 +96,39 @@ def test_a_seam_pass_leans_only_where_the_allowed_angle_does_not_reach(boom, job
         assert rep.violations[k] == 0, rep.summary()
 
 
+def test_a_foot_the_job_left_thin_takes_a_speed_of_its_own(boom, job, monkeypatch):
+    """The corner between an arch that ends the job and the floor can lack more than the rest of
+    the strip (the job's embed pass misses a foot near the rig). That foot's stretch of the seam
+    pass runs slower, on its own layer; the rest keeps the pass's speed."""
+    import planner.seams as seams_mod
+
+    bay, res = job
+    p = SprayParams()
+    O, A, _ = nozzle_poses(res.trajectory, boom)
+    aim = O + p.standoff * A
+    # the job as if it had laid half as much at the low-x arch's foot on the y > 0 wall
+    corner = (aim[:, 0] < 10.25) & (aim[:, 1] > 0) & (aim[:, 2] < 0.45)
+    keep = ~corner | (np.arange(len(O)) % 2 != 0)
+    low = next(s for s in seam_passes([bay], O[keep], A[keep], res.trajectory.dt, p) if s.outward < 0)
+    slow = [v for v in low.foot_speeds if v < low.speed]
+    assert len(slow) == 1 and slow[0] < 0.9 * low.speed, low
+    assert low.as_dict()["foot_speeds_m_s"] == [round(v, 4) for v in low.foot_speeds]
+    monkeypatch.setattr(seams_mod, "_FOOT", 0.0)  # one speed for the whole pass
+    one = next(s for s in seam_passes([bay], O[keep], A[keep], res.trajectory.dt, p) if s.outward < 0)
+    assert one.foot_speeds == (one.speed, one.speed) and one.speed == low.speed
+    assert low.within_after > one.within_after, (low.within_after, one.within_after)
+    monkeypatch.undo()
+    surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    passes = seam_raster([low])(bay.id, surf, bay.arch_x, p)
+    feet = [q for q in passes if abs(q.speed - slow[0]) < 1e-12]
+    assert len(feet) == 1 and len(passes) == 3
+    foot = feet[0]
+    assert foot.surface[:, 1].mean() > 0 and foot.surface[:, 2].max() < 0.7  # the y > 0 wall's foot
+    assert {q.layer for q in passes if q is not foot} == {0} and foot.layer != 0
+    length = np.linalg.norm(np.diff(foot.surface, axis=0), axis=1).sum()
+    assert length <= low.foot + 0.05
+
+
 def test_no_seam_pass_where_one_cannot_make_the_strip_more_even(boom, job):
     bay, res = job
     O, A, _ = nozzle_poses(res.trajectory, boom)
