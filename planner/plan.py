@@ -573,11 +573,6 @@ def _embed_side(sp, surf, ax: tuple[float, float]) -> tuple[tuple[bool, int], np
              int(np.median(sp.surface @ surf.axis) > 0.5 * (ax[0] + ax[1]))), s_pass)
 
 
-def _piece(sp: SprayPass, a: int, b: int) -> SprayPass:
-    """Samples ``a`` to ``b`` (exclusive) of a pass, as a pass of its own."""
-    return SprayPass(sp.area_id, sp.kind, sp.layer, sp.surface[a:b], sp.normals[a:b], sp.speed, sp.s, sp.tilt_dir)
-
-
 def _widen_strips(sp: SprayPass, axis: np.ndarray, extra: list[float]) -> SprayPass:
     """A first-layer line shortened at its low-x / high-x end by ``extra`` [m] each (at most a third of it).
 
@@ -926,7 +921,7 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     ok[r0:r1] = True
                 cuts = np.flatnonzero(np.diff(ok.astype(np.int8))) + 1
                 bounds = [0, *cuts.tolist(), len(ok)]
-                new = [_piece(sp, a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b - a >= 2]
+                new = [sp.piece(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b - a >= 2]
                 pieces.extend(new)
                 queue[:0] = new
                 total_passes += len(new) - 1

@@ -52,6 +52,11 @@ class SprayPass:
         """Path length of the aimed-at points [m]."""
         return float(np.sum(np.linalg.norm(np.diff(self.surface, axis=0), axis=1)))
 
+    def piece(self, a: int, b: int) -> SprayPass:
+        """Samples ``a`` to ``b`` (exclusive) as a pass of their own."""
+        return SprayPass(self.area_id, self.kind, self.layer, self.surface[a:b], self.normals[a:b], self.speed,
+                         self.s, self.tilt_dir)
+
     def reversed(self) -> SprayPass:
         """The same pass run the other way."""
         return SprayPass(self.area_id, self.kind, self.layer, self.surface[::-1].copy(),

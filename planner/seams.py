@@ -124,13 +124,10 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
         W = np.broadcast_to(w[:, None], t0.shape)
         base = _within(t0, W, T)
         q = (1 - params.rebound) * params.flow_rate_m3_s
-        tried = []
-        for f in _OFFSETS:
-            d = f * sig
-            shape = np.exp(-((rows + d) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
-            for v in np.geomspace(params.min_speed, params.max_speed, 60):
-                t1 = t0 + (q / v) * shape[:, None]
-                tried.append((_within(t1, W, T), d, float(v), abs(float(np.median(t1)) - T)))
+        speeds = np.geomspace(params.min_speed, params.max_speed, 60)
+        # (share within +-10 %, offset, speed, its median's distance from the target)
+        tried = [(w_, f * sig, v, m_) for f in _OFFSETS
+                 for w_, v, m_ in _speed_tries(t0, W, T, q * _band(rows, f * sig, sig), speeds)]
         top = max(t[0] for t in tried)
         if top < base + min_gain:
             continue
@@ -140,25 +137,21 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
         # mm on the rock for 98 % predicted within) took it under
         best = min((t for t in tried if t[0] >= top - tolerance), key=lambda t: (t[3], -t[2]))
         d, v_main = best[1], best[2]
-        shape = np.exp(-((rows + d) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
-        t1 = t0 + (q / v_main) * shape[:, None]
+        band = q * _band(rows, d, sig)
+        t1 = t0 + band[:, None] / v_main
         # Each wall's foot may take a speed of its own (a stop between the two, 2-3 s): where,
         # on the foot's stretch alone, another speed lifts the share within +-10 % by
-        # ``min_gain`` or more, of those within ``tolerance`` of the best the one whose median
-        # lies nearest the target.
+        # ``min_gain`` or more, chosen by the same rule.
         foot = _FOOT * sig
         feet = []
         for m in (s < surf.s_range[0] + foot, s > surf.s_range[1] - foot):
             v_foot = v_main
             if m.any():
-                own = _within(t1[:, m], W[:, m], T)
-                cand = [(_within(t0[:, m] + (q / v) * shape[:, None], W[:, m], T), v,
-                         abs(float(np.median(t0[:, m] + (q / v) * shape[:, None])) - T))
-                        for v in np.geomspace(params.min_speed, params.max_speed, 60)]
+                cand = _speed_tries(t0[:, m], W[:, m], T, band, speeds)
                 top_f = max(c_[0] for c_ in cand)
-                if top_f >= own + min_gain:
+                if top_f >= _within(t1[:, m], W[:, m], T) + min_gain:
                     v_foot = min((c_ for c_ in cand if c_[0] >= top_f - tolerance), key=lambda c_: (c_[2], -c_[1]))[1]
-                    t1[:, m] = t0[:, m] + (q / v_foot) * shape[:, None]
+                    t1[:, m] = t0[:, m] + band[:, None] / v_foot
             feet.append(float(v_foot))
         lack = float(np.median(T - t0[0])) * 1e3
         out.append(SeamPass(areas[i].id, c + outward * d, c, outward, v_main, base, _within(t1, W, T), lack,
@@ -168,6 +161,20 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
 
 def _within(t: np.ndarray, W: np.ndarray, target: float) -> float:
     return float(np.sum(W * (np.abs(t - target) <= 0.1 * target)) / np.sum(W))
+
+
+def _band(rows: np.ndarray, offset: float, sig: float) -> np.ndarray:
+    """Across the arch, per row: the Gaussian footprint of a straight pass ``offset`` outside its middle [1/m]."""
+    return np.exp(-((rows + offset) ** 2) / (2 * sig * sig)) / (math.sqrt(2 * math.pi) * sig)
+
+
+def _speed_tries(t0: np.ndarray, W: np.ndarray, target: float, band: np.ndarray, speeds: np.ndarray) -> list:
+    """(share within +-10 %, speed, |median - target|) of the strip ``t0`` plus ``band`` / speed, for each speed."""
+    out = []
+    for v in speeds:
+        t1 = t0 + band[:, None] / v
+        out.append((_within(t1, W, target), float(v), abs(float(np.median(t1)) - target)))
+    return out
 
 
 def seam_raster(seams: Sequence[SeamPass]):
