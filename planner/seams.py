@@ -9,14 +9,16 @@ the closed loop takes it from the deposition model: the trajectory's nozzle pose
 bay's own surface, its profile continued to the arch's middle. A pass along the arch,
 ``offset`` outside its middle, at the speed that lays what the strip lacks, fills it; both
 are chosen on that prediction (``seam_passes``), and a pass that would not make the strip
-more even is not planned.
+more even is not planned. The prediction is then made again from the trajectory planned for
+the passes (``plan_seam_passes``): where the boom cannot hold a pass's speed, the pass lays more
+than the pass was chosen for, and a pass that no longer evens its strip is dropped.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -50,6 +52,9 @@ class SeamPass:
         foot_speeds: speeds over the lowest ``_FOOT`` sigma_ref of the profile at its low-s
             and its high-s foot [m/s] (``speed`` where the foot needs no speed of its own).
         foot: that stretch's length along the profile [m].
+        within_planned: the strip's share within +-10 % predicted from the trajectory planned
+            for the passes (None until planned).
+        dropped: why the pass was left out of the touch-up (None when it is in it).
     """
 
     area_id: int
@@ -62,6 +67,8 @@ class SeamPass:
     lack_mm: float
     foot_speeds: tuple[float, float] | None = None
     foot: float = 0.0
+    within_planned: float | None = None
+    dropped: str | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready summary (metrics.json's ``closed_loop.seam_passes``)."""
@@ -69,7 +76,9 @@ class SeamPass:
         return {"area": self.area_id, "arch_x": round(self.arch_x, 3), "pass_x": round(self.x, 3),
                 "speed_m_s": round(self.speed, 4), "foot_speeds_m_s": [round(v, 4) for v in feet],
                 "foot_m": round(self.foot, 3), "lack_mm": round(self.lack_mm, 1),
-                "predicted_within_10pct": [round(self.within_before, 4), round(self.within_after, 4)]}
+                "predicted_within_10pct": [round(self.within_before, 4), round(self.within_after, 4)],
+                "planned_within_10pct": None if self.within_planned is None else round(self.within_planned, 4),
+                "dropped": self.dropped}
 
 
 def job_end_arches(areas: Sequence[SprayArea], surfs: Sequence[ProfileSurface], overrun: float
@@ -106,9 +115,30 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
     share, the one whose strip's median lies nearest the target is kept, when it lifts that
     share by ``min_gain`` or more.
     """
+    return _choose(areas, _strips(areas, O, A, dt, params, depth, row_step, s_step), params, min_gain, tolerance)
+
+
+@dataclass(frozen=True)
+class _Strip:
+    """The strip along one arch that ends the job, as ``seam_passes`` predicts it."""
+
+    area: int       # index into the areas
+    arch_x: float   # the arch's middle along the area's axis [m]
+    outward: float
+    s_range: tuple[float, float]  # the area's profile [m]
+    s: np.ndarray   # (ns,) profile positions of its columns [m]
+    rows: np.ndarray  # (nr,) distances inside the arch's middle [m]
+    P: np.ndarray   # (nr * ns, 3) sample points and their normals
+    N: np.ndarray
+    W: np.ndarray   # (nr, ns) weights
+    t0: np.ndarray  # (nr, ns) what the job lays there [m]
+
+
+def _strips(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: float, params: SprayParams,
+            depth: float | None, row_step: float, s_step: float) -> list[_Strip]:
+    """Every arch that ends the job: its strip's sample points and what ``O``, ``A`` lay there."""
     sig = params.sigma_ref
     depth = 3 * sig if depth is None else depth
-    T = params.target_thickness
     surfs = [fit_surface(a.points, a.normals, a.arch_planes) for a in areas]
     rows = np.arange(0.0, depth + 1e-9, row_step)
     out = []
@@ -118,10 +148,21 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
         X, S = np.meshgrid(c - outward * rows, s, indexing="ij")
         P, N = surf.sample(X.ravel(), S.ravel(), max(sig, 2 * params.sample_step), 2 * sig)
         t0 = deposit(P, N, O, A, dt, params.flow_rate_m3_s, params.rebound, sig, params.standoff)
-        t0 = t0.reshape(X.shape)
         w = np.ones(len(rows))
         w[0] = 0.5  # the arch's middle is the bay's boundary: half its cell is the bay's
-        W = np.broadcast_to(w[:, None], t0.shape)
+        out.append(_Strip(i, float(c), outward, (float(surf.s_range[0]), float(surf.s_range[1])), s, rows, P, N,
+                          np.broadcast_to(w[:, None], X.shape), t0.reshape(X.shape)))
+    return out
+
+
+def _choose(areas: Sequence[SprayArea], strips: Sequence[_Strip], params: SprayParams, min_gain: float,
+            tolerance: float) -> list[SeamPass]:
+    """The pass (offset, speed, the feet's speeds) for each strip, by ``seam_passes``' rule."""
+    sig = params.sigma_ref
+    T = params.target_thickness
+    out = []
+    for st in strips:
+        i, c, outward, s, rows, W, t0 = st.area, st.arch_x, st.outward, st.s, st.rows, st.W, st.t0
         base = _within(t0, W, T)
         q = (1 - params.rebound) * params.flow_rate_m3_s
         speeds = np.geomspace(params.min_speed, params.max_speed, 60)
@@ -144,7 +185,7 @@ def seam_passes(areas: Sequence[SprayArea], O: np.ndarray, A: np.ndarray, dt: fl
         # ``min_gain`` or more, chosen by the same rule.
         foot = _FOOT * sig
         feet = []
-        for m in (s < surf.s_range[0] + foot, s > surf.s_range[1] - foot):
+        for m in (s < st.s_range[0] + foot, s > st.s_range[1] - foot):
             v_foot = v_main
             if m.any():
                 cand = _speed_tries(t0[:, m], W[:, m], T, band, speeds)
@@ -213,24 +254,57 @@ def seam_raster(seams: Sequence[SeamPass]):
 
 
 def plan_seam_passes(areas: Sequence[SprayArea], robot, params: SprayParams, trajs: Sequence,
-                     keep_off_points: np.ndarray | None = None, on_progress=None):
+                     keep_off_points: np.ndarray | None = None, on_progress=None, min_gain: float = 0.02):
     """The seam passes the job ``trajs`` (its trajectories so far, in order) leaves to plan.
 
     Returns the passes and their trajectory, which starts at rest where the last of ``trajs``
     ends (None when no pass is needed). Touch-up parameters: no arch embedding, overrun, foot
     or seam overlap, and no spray through a turn. ``on_progress(done, total)``: as ``plan_areas``.
+
+    Each pass is chosen on the model's band at its speed (``seam_passes``). The strip is then
+    predicted again from the trajectory planned for the passes, whose speeds the joint limits
+    may have lowered (a slower pass lays more): a pass that no longer lifts its strip's share
+    within +-10 % by ``min_gain`` is dropped (``dropped`` says why; it stays in the list) and
+    the rest are planned again. ``within_planned`` gives each pass's share so predicted.
     """
     from planner.coverage import nozzle_poses
     from planner.plan import plan_areas
 
     poses = [nozzle_poses(t, robot)[:2] for t in trajs]
-    seams = seam_passes(areas, np.concatenate([o for o, _ in poses]), np.concatenate([a for _, a in poses]),
-                        trajs[0].dt, params)
-    if not seams:
-        return seams, None
-    used = {sp.area_id for sp in seams}
+    dt = trajs[0].dt
+    strips = _strips(areas, np.concatenate([o for o, _ in poses]), np.concatenate([a for _, a in poses]), dt,
+                     params, None, 0.05, 0.1)
+    seams = _choose(areas, strips, params, min_gain, 0.01)
+    by_arch = {(areas[st.area].id, round(st.arch_x, 6)): st for st in strips}
     p = params.replace(embed_arches=False, overrun=0.0, foot_overrun_factor=0.0, seam_overlap_factor=0.0,
                        spray_turnarounds=False)
-    res = plan_areas([a for a in areas if a.id in used], robot, p, home=trajs[-1].positions[-1],
-                     keep_off_points=keep_off_points, raster=seam_raster(seams), on_progress=on_progress)
-    return seams, res.trajectory
+    dropped: list[SeamPass] = []
+    while seams:
+        used = {sp.area_id for sp in seams}
+        res = plan_areas([a for a in areas if a.id in used], robot, p, home=trajs[-1].positions[-1],
+                         keep_off_points=keep_off_points, raster=seam_raster(seams), on_progress=on_progress)
+        O3, A3, _ = nozzle_poses(res.trajectory, robot)
+        checked = []
+        for sp in seams:
+            st = by_arch[(sp.area_id, round(sp.arch_x, 6))]
+            add = deposit(st.P, st.N, O3, A3, res.trajectory.dt, params.flow_rate_m3_s, params.rebound,
+                          params.sigma_ref, params.standoff).reshape(st.t0.shape)
+            checked.append(replace(sp, within_planned=_within(st.t0 + add, st.W, params.target_thickness)))
+        short = [sp for sp in checked if sp.within_planned < sp.within_before + min_gain]
+        if not short:
+            return checked + dropped, res.trajectory
+        dropped += [replace(sp, dropped=f"the trajectory planned for it would leave {sp.within_planned:.0%} of its "
+                                        f"strip within +-10 % ({sp.within_before:.0%} without it){_slowed(res, sp)}")
+                    for sp in short]
+        seams = [sp for sp in checked if sp not in short]
+    return dropped, None
+
+
+def _slowed(res, sp: SeamPass) -> str:
+    """What the joint limits did to the passes of ``sp``'s bay in the plan ``res``, as a clause."""
+    bay = next((b for b in res.bays if b.area_id == sp.area_id), None)
+    slow = [] if bay is None else [e for e in bay.slowed if e.get("kind") == "line"]
+    if not slow:
+        return ""
+    return "; the joint limits slowed it: " + ", ".join(
+        f"{e['requested']:.3f} to {e['speed']:.3f} m/s" for e in slow[:3])

@@ -246,15 +246,24 @@ def build_report(run_dir: str | Path) -> str:
     seams = loop.get("seam_passes", [])
     if seams:
         kept = "seam_error" not in loop
+        def planned(s) -> str:  # older run folders have no planned prediction
+            if s.get("dropped"):
+                return "dropped: " + s["dropped"]
+            return "" if s.get("planned_within_10pct") is None else f"{s['planned_within_10pct']:.0%}"
+
         srows = [[s["area"], f"{s['arch_x']:.2f}", f"{s['pass_x']:.2f}", f"{s['speed_m_s']:.3f}",
                   " / ".join(f"{v:.3f}" for v in s.get("foot_speeds_m_s", [s["speed_m_s"]] * 2)), f"{s['lack_mm']:.0f}",
-                  "{:.0%} -> {:.0%}".format(*s["predicted_within_10pct"])] for s in seams]
+                  "{:.0%} -> {:.0%}".format(*s["predicted_within_10pct"]), planned(s)] for s in seams]
         parts.append("<h2>Seam passes along the arches that end the job</h2>"
                      "<p>The strip behind such an arch's flange belongs to the end bay; the bays' passes "
-                     "leave it thin and no scan sees it, so the deposition model says what it lacks. "
-                     + ("Kept in the touch-up." if kept else f"Not planned: {loop['seam_error']}")
+                     "leave it thin and no scan sees it, so the deposition model says what it lacks, and "
+                     "again from the trajectory planned for the passes (a pass the boom cannot run at its "
+                     "speed lays more; one that would no longer even its strip is dropped). "
+                     + (f"Not planned: {loop['seam_error']}" if not kept else "Kept in the touch-up."
+                        if not any(s.get("dropped") for s in seams) else "Those not dropped are kept in the touch-up.")
                      + "</p>" + _table(srows, ["bay", "arch x m", "pass x m", "speed m/s", "at the feet m/s",
-                                               "short at the middle mm", "strip within 10 % (predicted)"]))
+                                               "short at the middle mm", "strip within 10 % (predicted)",
+                                               "as planned"]))
     blind = loop.get("thickness_unmeasured")
     if blind is not None and not any(u["area_m2"] > 0 for u in blind):
         parts.append("<h2>Thickness check: rock without a reading</h2><p>None: the second scan measured the "

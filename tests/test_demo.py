@@ -103,10 +103,15 @@ def test_demo_writes_every_file(run_dir):
     assert "<canvas" in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
     assert "Looked again before planning" in html  # the rescan's patches and view joints
     assert "Seam passes along the arches that end the job" in html and "Kept in the touch-up." in html
+    assert "<th>as planned</th>" in html
     for sp in m["closed_loop"]["seam_passes"]:  # each foot's speed, the pass's own where it needs none
         assert len(sp["foot_speeds_m_s"]) == 2 and sp["foot_m"] > 0
         assert all(0.05 <= v <= 0.7 for v in sp["foot_speeds_m_s"])
         assert " / ".join(f"{v:.3f}" for v in sp["foot_speeds_m_s"]) in html
+        # the strip predicted again from the trajectory planned for the passes, as good as chosen
+        # (measured 0.9754 / 0.9875 against 0.9742 / 0.9877): none dropped
+        assert sp["dropped"] is None and abs(sp["planned_within_10pct"] - sp["predicted_within_10pct"][1]) < 0.03
+        assert f"{sp['planned_within_10pct']:.0%}" in html
 
 
 def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so, reach=1):

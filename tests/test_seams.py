@@ -6,7 +6,7 @@ import pytest
 from kinematics import BadInput
 from planner import SprayParams, fit_surface, plan_areas, verify
 from planner.coverage import deposit, nozzle_poses
-from planner.seams import job_end_arches, seam_passes, seam_raster
+from planner.seams import job_end_arches, plan_seam_passes, seam_passes, seam_raster
 from tests.planner_data import synth_bay
 
 
@@ -127,6 +127,37 @@ def test_a_foot_the_job_left_thin_takes_a_speed_of_its_own(boom, job, monkeypatc
     assert {q.layer for q in passes if q is not foot} == {0} and foot.layer != 0
     length = np.linalg.norm(np.diff(foot.surface, axis=0), axis=1).sum()
     assert length <= low.foot + 0.05
+
+
+def test_a_seam_pass_whose_planned_trajectory_would_not_even_its_strip_is_dropped(boom, job, monkeypatch):
+    """A pass is chosen on the model's band at its speed; the strip is then predicted again from
+    the trajectory planned for it. Run at half its speed (as where the joint limits slow a pass:
+    seam passes from a 1.0 m standoff ran 0.135-0.165 m/s of 0.25 on the dusty demo and laid
+    112-123 mm at the arch for about 104), it would lay twice what the strip lacks: dropped."""
+    import dataclasses
+
+    import planner.seams as seams_mod
+
+    bay, res = job
+    p = SprayParams()
+    seams, t3 = plan_seam_passes([bay], boom, p, [res.trajectory])
+    assert t3 is not None and len(seams) == 2
+    for s in seams:  # as planned, as good as chosen (within a few points)
+        assert s.dropped is None and s.within_planned > s.within_before + 0.1, s
+        assert abs(s.within_planned - s.within_after) < 0.05, s
+        assert s.as_dict()["planned_within_10pct"] == round(s.within_planned, 4)
+    raster = seams_mod.seam_raster
+
+    def at_half_speed(chosen):
+        inner = raster(chosen)
+        return lambda *a, **k: [dataclasses.replace(q, speed=0.5 * q.speed) for q in inner(*a, **k)]
+
+    monkeypatch.setattr(seams_mod, "seam_raster", at_half_speed)
+    slow, t3_slow = plan_seam_passes([bay], boom, p, [res.trajectory])
+    assert t3_slow is None and len(slow) == 2
+    for s in slow:
+        assert s.within_planned < s.within_before + 0.02 and "would leave" in s.dropped, s
+        assert s.as_dict()["dropped"] == s.dropped
 
 
 def test_no_seam_pass_where_one_cannot_make_the_strip_more_even(boom, job):
