@@ -55,6 +55,10 @@ def test_plan_writes_the_seam_passes_to_run_after_the_job(tmp_path):
     report = json.loads((tmp_path / "t_report.json").read_text())["seam_passes"]
     assert [round(p["arch_x"], 2) for p in report["passes"]] == [11.0, 12.0]
     assert all(p["predicted_within_10pct"][1] > p["predicted_within_10pct"][0] for p in report["passes"])
+    # and again from the trajectory planned for them: none dropped
+    assert all(p["dropped"] is None and p["planned_within_10pct"] > p["predicted_within_10pct"][0] + 0.02
+               for p in report["passes"])
+    assert r.stdout.count("% as planned") == 2
     assert report["verify"]["ok"] and report["time_s"] > 0
     job, touch = json.loads(out.read_text()), json.loads(seams.read_text())
     assert touch["points"][0]["positions"] == job["points"][-1]["positions"]  # it starts where the job ends
