@@ -23,6 +23,7 @@ import numpy as np
 from kinematics import load_robot
 from planner import SprayParams, plan_areas
 from planner.raster import SprayPass, _smooth
+from planner.seams import plan_seam_passes
 from planner.timing import PassSegment, ruckig_move
 from tests.planner_data import synth_bay
 
@@ -89,6 +90,23 @@ def main() -> None:
           f"({noe.efficiency:.3f})")
     print("note: the noether-style raster sprays the walls top-down on one side (trapping rebound) "
           "and has no arch-embedding passes")
+    # the touch-up's passes along the job's two end arches, chosen on the model and checked
+    # against their planned trajectory, against planning the job itself
+    job_t, seam_t = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        job = plan_areas(bays, robot, params)
+        job_t.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        seams, seam_traj = plan_seam_passes(bays, robot, params, [job.trajectory])
+        seam_t.append(time.perf_counter() - t0)
+    js, ss = statistics.median(job_t), statistics.median(seam_t)
+    kept = [sp for sp in seams if sp.dropped is None]
+    print(f"seam passes for the job: median {ss:.2f} s over 3 runs against {js:.2f} s for the job's plan "
+          f"(ratio {ss / js:.2f}); {len(kept)} of {len(seams)} kept, "
+          f"{0.0 if seam_traj is None else seam_traj.duration:.1f} s of touch-up; strip within +-10 % "
+          + ", ".join(f"{sp.within_before:.2f} -> {sp.within_after:.2f} chosen, {sp.within_planned:.2f} planned"
+                      for sp in kept))
 
 
 if __name__ == "__main__":
