@@ -272,9 +272,10 @@ def plan_seam_passes(areas: Sequence[SprayArea], robot, params: SprayParams, tra
 
     poses = [nozzle_poses(t, robot)[:2] for t in trajs]
     dt = trajs[0].dt
+    # the strips and the rule of ``seam_passes`` with its defaults
     strips = _strips(areas, np.concatenate([o for o, _ in poses]), np.concatenate([a for _, a in poses]), dt,
-                     params, None, 0.05, 0.1)
-    seams = _choose(areas, strips, params, min_gain, 0.01)
+                     params, depth=None, row_step=0.05, s_step=0.1)
+    seams = _choose(areas, strips, params, min_gain, tolerance=0.01)
     by_arch = {(areas[st.area].id, round(st.arch_x, 6)): st for st in strips}
     p = params.replace(embed_arches=False, overrun=0.0, foot_overrun_factor=0.0, seam_overlap_factor=0.0,
                        spray_turnarounds=False)
