@@ -260,7 +260,9 @@ def build_report(run_dir: str | Path) -> str:
                      "again from the trajectory planned for the passes (a pass the boom cannot run at its "
                      "speed lays more; one that would no longer even its strip is dropped). "
                      + (f"Not planned: {loop['seam_error']}" if not kept else "Kept in the touch-up."
-                        if not any(s.get("dropped") for s in seams) else "Those not dropped are kept in the touch-up.")
+                        if not any(s.get("dropped") for s in seams) else "Those not dropped are kept in the touch-up."
+                        if not all(s.get("dropped") for s in seams) else "None kept: as planned, none would make "
+                        "its strip more even.")
                      + "</p>" + _table(srows, ["bay", "arch x m", "pass x m", "speed m/s", "at the feet m/s",
                                                "short at the middle mm", "strip within 10 % (predicted)",
                                                "as planned"]))

@@ -275,6 +275,27 @@ def test_report_shows_the_rock_the_thickness_check_could_not_read(run_dir, tmp_p
     assert "<td>2</td><td>0.36</td><td>6.0-6.5</td>" in page
 
 
+def test_report_names_a_seam_pass_dropped_as_planned_and_reads_older_runs(run_dir, tmp_path):
+    """`sprayplan report DIR` on a run whose seam pass the boom would have run too slowly: the seam
+    table says why it was dropped; a run folder from before the check (no such keys) still renders."""
+    why = "the trajectory planned for it would leave 70% of its strip within +-10 % (67% without it)"
+
+    def edit(m):
+        sp = m["closed_loop"]["seam_passes"]
+        assert len(sp) == 2 and all(s["dropped"] is None for s in sp)
+        sp[0].update(dropped=why, planned_within_10pct=0.7)
+
+    page = _report_after(run_dir, tmp_path, edit)
+    assert f"<td>dropped: {why}</td>" in page and "Those not dropped are kept in the touch-up." in page
+
+    def older(m):
+        for s in m["closed_loop"]["seam_passes"]:
+            del s["dropped"], s["planned_within_10pct"]
+
+    page = _report_after(run_dir, tmp_path / "older", older)
+    assert "Kept in the touch-up." in page and "dropped:" not in page
+
+
 def _demo_of(name: str, out):
     """``sprayplan demo`` on the example scene ``name`` into ``out``; returns ``out``."""
     scene = REPO / f"sim/scenes/{name}.yaml"
