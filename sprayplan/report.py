@@ -245,7 +245,16 @@ def build_report(run_dir: str | Path) -> str:
     loop = metrics.get("closed_loop", {})
     seams = loop.get("seam_passes", [])
     if seams:
-        kept = "seam_error" not in loop
+        dropped = [s for s in seams if s.get("dropped")]
+        if "seam_error" in loop:
+            verdict = f"Not planned: {loop['seam_error']}"
+        elif not dropped:
+            verdict = "Kept in the touch-up."
+        elif len(dropped) < len(seams):
+            verdict = "Those not dropped are kept in the touch-up."
+        else:
+            verdict = "None kept: as planned, none would make its strip more even."
+
         def planned(s) -> str:  # older run folders have no planned prediction
             if s.get("dropped"):
                 return "dropped: " + s["dropped"]
@@ -259,10 +268,7 @@ def build_report(run_dir: str | Path) -> str:
                      "leave it thin and no scan sees it, so the deposition model says what it lacks, and "
                      "again from the trajectory planned for the passes (a pass the boom cannot run at its "
                      "speed lays more; one that would no longer even its strip is dropped). "
-                     + (f"Not planned: {loop['seam_error']}" if not kept else "Kept in the touch-up."
-                        if not any(s.get("dropped") for s in seams) else "Those not dropped are kept in the touch-up."
-                        if not all(s.get("dropped") for s in seams) else "None kept: as planned, none would make "
-                        "its strip more even.")
+                     + verdict
                      + "</p>" + _table(srows, ["bay", "arch x m", "pass x m", "speed m/s", "at the feet m/s",
                                                "short at the middle mm", "strip within 10 % (predicted)",
                                                "as planned"]))

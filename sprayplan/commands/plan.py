@@ -233,8 +233,11 @@ def run(args: argparse.Namespace) -> int:
     print(rep.summary())
     if args.seam_passes is not None:
         for sp in seams:
-            as_planned = (f"; dropped: {sp.dropped}" if sp.dropped else "" if sp.within_planned is None
-                          else f", {100 * sp.within_planned:.0f} % as planned")
+            as_planned = ""
+            if sp.dropped:
+                as_planned = f"; dropped: {sp.dropped}"
+            elif sp.within_planned is not None:
+                as_planned = f", {100 * sp.within_planned:.0f} % as planned"
             print(f"      seam pass along the arch at x {sp.arch_x:.2f} m (bay {sp.area_id}): {sp.lack_mm:.0f} mm "
                   f"short at its middle, a pass at x {sp.x:.2f} m at {sp.speed:.3f} m/s lifts its strip within "
                   f"+-10 % from {100 * sp.within_before:.0f} to {100 * sp.within_after:.0f} % (predicted)"
