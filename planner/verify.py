@@ -19,7 +19,7 @@ from kinematics.robot import Robot
 from planner.clearance import Clearance
 from planner.trajectory import JointTrajectory
 
-__all__ = ["VerifyReport", "pose_geometry", "surface_stats", "verify"]
+__all__ = ["STANDOFF_TOL_M", "VerifyReport", "pose_geometry", "surface_stats", "verify"]
 
 
 @dataclass(frozen=True)
@@ -82,9 +82,12 @@ def _limit_arrays(traj: JointTrajectory, robot: Robot | None) -> dict[str, np.nd
             "jerk": np.array([v["jerk"] for v in L])}
 
 
+STANDOFF_TOL_M = 0.05  # the standoff band a spray-on sample is judged within, +- [m] (issue 7)
+
+
 def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np.ndarray | None = None,
            surface_normals: np.ndarray | None = None, standoff: float | None = None,
-           standoff_tol: float = 0.05, max_angle_deg: float = 10.0, keep_off: float = 0.3,
+           standoff_tol: float = STANDOFF_TOL_M, max_angle_deg: float = 10.0, keep_off: float = 0.3,
            rel_tol: float = 1e-3, geometry_stride: int = 1, clearance_every: float = 0.1) -> VerifyReport:
     """Verify ``traj``.
 

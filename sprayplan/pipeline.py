@@ -21,7 +21,8 @@ RIG_MOVE_GAIN = 0.5  # the move is made only if it leaves at most this share of 
 PATCH_MIN_GAIN = 0.02  # a touch-up of measured thin patches is kept when it lifts the measured share this much
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
 
-__all__ = ["bays_along_axis", "rock_surface", "run_demo", "shifted_areas", "thickness_unmeasured", "touch_up_areas"]
+__all__ = ["areas_against_truth", "bays_along_axis", "rock_surface", "run_demo", "shifted_areas",
+           "thickness_unmeasured", "touch_up_areas"]
 
 
 def rock_surface(tunnel, T_base_world: np.ndarray, mesh_normals: bool = False
@@ -184,7 +185,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     from planner.coverage import simulate_coverage
     from planner.params import SprayParams
     from planner.plan import plan_areas
-    from planner.verify import verify
+    from planner.verify import STANDOFF_TOL_M, verify
     from sprayplan.commands.coverage import write_thickness_ply
     from sprayplan.io import write_json_atomic
     from sprayplan.progress import ProgressBar, progress
@@ -289,6 +290,10 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     P, N, A = rock_surface(tunnel, T_base_world)
     bays = [tuple(float(v) for v in b["x_range"]) for b in caps.truth["bays"]]
     axis_base, bays_base = bays_along_axis(bays, T_base_world)
+    perception_stats["quality"]["bays"] = areas_against_truth(areas, P, A, axis_base, bays_base,
+                                                               2 * params.sigma_ref)
+    perception_stats["quality"]["captures"] = _captures_against_truth(perception_stats.get("captures", []),
+                                                                      caps.truth)
     # judged against the rock's own normals: until the eleventh session the design line's,
     # which on large_overbreak's rock read 35 % of the samples over 10 deg, 24 % on the rock
     N_rock = tunnel.rock_mesh_normals.reshape(-1, 3) @ T_base_world[:3, :3].T
@@ -428,6 +433,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst,
                    "spray_samples": rep.spray_samples,
                    "against": "the simulated rock surface (truth), not the perceived one",
+                   "standoff_tol_m": STANDOFF_TOL_M,
                    "limits_ok": all(rep.violations.get(k, 0) == 0 for k in
                                     ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off")),
                    "geometry_violation_share": {k: round(rep.violations.get(k, 0) / max(rep.spray_samples, 1), 4)
@@ -523,6 +529,63 @@ def _perception_quality(areas, truth: dict, T_base_world: np.ndarray) -> dict:
             "arch_face_error_m": {"note": "distance of each perceived bounding plane to the nearest arch centre",
                                   "median": float(np.median(errs)) if errs else None,
                                   "max": float(np.max(errs)) if errs else None}}
+
+
+# A perceived point farther than this from the true rock is not the bay's rock (the arch's
+# flange, which stands 0.15 m proud of it, the floor, a duct, dust) [m]; and one farther than
+# OFF_BAY_X_M outside the true bay's arch middles along the axis lies in the next bay [m].
+OFF_ROCK_M = 0.15
+OFF_BAY_X_M = 0.1
+
+
+def areas_against_truth(areas, rock_points: np.ndarray, rock_areas: np.ndarray, axis: np.ndarray,
+                        bays: list[tuple[float, float]], radius: float) -> list[dict]:
+    """Each perceived area against the simulator's true bay it lies in (base_link, [m]).
+
+    The true bay is the one whose range along ``axis`` (unit, base_link) holds the median of the
+    area's points. ``arch_error_m``: where each perceived bounding plane meets the axis through
+    the area's centroid, less where the true arch's middle does (along the axis);
+    ``rock_found``: the share of the true bay's rock area (``rock_areas`` per point) within
+    ``radius`` of a perceived point (the planner's footprint: what lies farther is planned on a
+    bridged guess); ``points_off``: the share of the area's points farther than OFF_ROCK_M from
+    the true rock or OFF_BAY_X_M outside the bay. ``bay`` is None for an area that lies in no
+    true bay.
+    """
+    from scipy.spatial import cKDTree
+
+    from planner.coverage import bay_share
+
+    x_rock = rock_points @ axis
+    rock = cKDTree(rock_points)
+    out = []
+    for a in areas:
+        x_pts = a.points @ axis
+        x_mid = float(np.median(x_pts))
+        j = next((k for k, (b0, b1) in enumerate(bays) if b0 <= x_mid <= b1), None)
+        row = {"area": a.id, "bay": j, "points": len(a.points), "arch_x": [round(float(v), 4) for v in a.arch_x]}
+        if j is not None:
+            b0, b1 = bays[j]
+            w = rock_areas * bay_share(x_rock, b0, b1)
+            m = w > 0
+            d, _ = cKDTree(a.points).query(rock_points[m], distance_upper_bound=radius)
+            found = float(np.sum(w[m][np.isfinite(d)]) / np.sum(w[m]))
+            d_rock, _ = rock.query(a.points)
+            off = (x_pts < b0 - OFF_BAY_X_M) | (x_pts > b1 + OFF_BAY_X_M) | (d_rock > OFF_ROCK_M)
+            # each bounding plane along the axis through the area's centroid, against the arch's
+            c = a.points.mean(axis=0)
+            at = sorted(float(c @ axis - (pl[:3] @ c + pl[3]) / (pl[:3] @ axis)) for pl in a.arch_planes)
+            row.update({"arch_error_m": [round(v - t, 4) for v, t in zip(at, (b0, b1), strict=True)],
+                        "rock_found": round(found, 4), "points_off": round(float(off.mean()), 4)})
+        out.append(row)
+    return out
+
+
+def _captures_against_truth(captures: list[dict], truth: dict) -> list[dict]:
+    """Per capture: arches the detector found in the image against those the image shows."""
+    boxes = truth.get("boxes", {})
+    return [{"image": c.get("image"), "arches_found": c.get("arches"),
+             "arches_in_view": len(boxes.get(c.get("image"), [])) if c.get("image") in boxes else None}
+            for c in captures]
 
 
 def _scans_in_base(robot, joints, scans) -> np.ndarray:

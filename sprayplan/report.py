@@ -16,7 +16,7 @@ __all__ = ["build_report", "write_report"]
 _CSS = """body{font-family:system-ui,sans-serif;margin:24px;max-width:1200px;color:#222}
 h1{font-size:22px}h2{font-size:18px;margin-top:28px;border-bottom:1px solid #ccc}
 table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
-th{background:#f3f3f3}.ok{color:#070}.bad{color:#a00}.small{color:#666;font-size:12px}
+th{background:#f3f3f3}.l{text-align:left}.ok{color:#070}.bad{color:#a00}.small{color:#666;font-size:12px}
 canvas{border:1px solid #ccc;background:#fcfcfc}"""
 
 _VIEW3D = """(function(){const d=JSON.parse(document.getElementById('pts').textContent);
@@ -103,9 +103,11 @@ def _rig_move_line(move: dict | None) -> str:
             f"{html.escape(str(move.get('why_not', '')))} ({', '.join(f'{v:.2f}' for v in lost)} m2 unreachable).</p>")
 
 
-def _table(rows: list[list], head: list[str]) -> str:
+def _table(rows: list[list], head: list[str], left: tuple[int, ...] = ()) -> str:
+    """An HTML table of ``rows`` (escaped); the columns ``left`` (text) are aligned left."""
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
-    b = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    b = "".join("<tr>" + "".join(f"<td{' class=l' if j in left else ''}>{html.escape(str(c))}</td>"
+                                 for j, c in enumerate(r)) + "</tr>" for r in rows)
     return f"<table><tr>{h}</tr>{b}</table>"
 
 
@@ -117,6 +119,152 @@ def _load(run: Path, name: str) -> dict:
         raise BadInput(path, "missing: is this a finished run folder (sprayplan demo --out DIR)?") from None
     except json.JSONDecodeError as e:
         raise BadInput(path, f"not JSON: {e}") from e
+
+
+def _raw(title: str, obj) -> str:
+    """Every figure of a metrics.json section, folded away below its table."""
+    return (f"<details><summary>{html.escape(title)}</summary><pre>"
+            + html.escape(json.dumps(obj, indent=1)) + "</pre></details>")
+
+
+def _verifier(ver: dict, spray: dict) -> str:
+    """The verifier's verdict: the joint limits and keep-off decide it; the nozzle geometry is reported."""
+    limits_ok = ver.get("limits_ok", ver.get("ok"))
+    vio = ver.get("violations", {})
+    head = (f"<h2>Verifier: <span class='{'ok' if limits_ok else 'bad'}'>joint limits and keep-off "
+            f"{'OK' if limits_ok else 'FAILED'}</span></h2>")
+    limits = ("position", "velocity", "acceleration", "jerk", "consistency", "keep_off")
+    n_lim = sum(int(vio.get(k, 0)) for k in limits)
+    text = (f"<p>Joint positions, velocities, accelerations and jerks, and the nozzle's and boom's keep-off "
+            f"distance from the scanned rock: {'no violation' if not n_lim else f'{n_lim} violations'}.")
+    share = ver.get("geometry_violation_share")
+    if share is not None:
+        n = ver.get("spray_samples", 0)
+        tol = ver.get("standoff_tol_m")
+        band = (f"{spray['standoff']:.2f} m +- {100 * tol:.0f} cm" if tol is not None and "standoff" in spray
+                else "the standoff band")
+        angle = f"{spray['max_angle_deg']:.0f} deg" if "max_angle_deg" in spray else "the angle limit"
+        text += (f" The nozzle against {html.escape(str(ver.get('against', 'the surface')))}, on {n} spray "
+                 f"samples: {vio.get('standoff', 0)} ({share['standoff']:.1%}) off {band}, "
+                 f"{vio.get('angle', 0)} ({share['angle']:.1%}) over {angle} off its normal")
+        if ver.get("leaned_share"):
+            text += f"; {ver['leaned_share']:.1%} lie in planned leans, judged against their lean"
+        text += (". The plan follows the perceived surface; where the rock differs from it (noise, what "
+                 "the scans did not see), the jet meets it a little off. These are reported, not limits.")
+    tol = ver.get("standoff_tol_m")
+    keep = spray.get("keep_off")
+
+    def worst(k: str, v: float) -> list[str]:
+        """The worst value of check ``k`` in words, and its limit."""
+        if k == "position":
+            return [f"{abs(v):.1%} of the range {'inside' if v <= 0 else 'past'} a limit", "within the range"]
+        if k in ("velocity", "acceleration", "jerk"):
+            return [f"{v:.1%} of the limit", "100 %"]
+        if k == "consistency":  # positions against the velocities' trapezoid rule
+            return [f"{v:.1%} of the tolerance", "100 %"]
+        if k == "standoff":
+            return [f"{100 * v:.1f} cm off the standoff", f"+-{100 * tol:.0f} cm" if tol is not None else "-"]
+        if k == "angle":
+            return [f"{v:.1f} deg", f"{spray['max_angle_deg']:.0f} deg" if "max_angle_deg" in spray else "-"]
+        if k == "angle_leaned":
+            return [f"{v:.1f} deg", "the planned lean + the angle limit"]
+        if k == "keep_off":
+            return [f"{v:.2f} m clear" + (" or more" if keep is not None and v >= keep + 0.2 - 1e-9 else ""),
+                    f"{keep:.2f} m" if keep is not None else "-"]
+        return [f"{v:.4g}", "-"]
+
+    vrows = [[k, vio.get(k, 0), *worst(k, v)] for k, v in ver.get("worst", {}).items()]
+    return head + text + "</p>" + _table(vrows, ["check", "violations", "worst", "limit"])
+
+
+def _perception(per: dict, spray: dict) -> str:
+    """Perceived bays and captures against the simulator's truth, and every figure folded below."""
+    q = per.get("quality", {})
+    out = "<h2>Perception against simulator truth</h2>"
+    err = q.get("arch_face_error_m", {})
+    line = f"<p>Bays found: {q.get('bays_found', per.get('areas', '-'))} of {q.get('bays_true', '-')}"
+    if err.get("median") is not None:
+        line += (f"; each perceived arch plane lies {100 * err['median']:.1f} cm (median), at most "
+                 f"{100 * err['max']:.1f} cm, from the nearest true arch middle")
+    out += line + ".</p>"
+    bays = q.get("bays")
+    if bays:
+        r = 2 * spray.get("sigma_ref", 0.15)
+        def cm(errs) -> str:  # signed, and no "-0.0"
+            return " / ".join(f"{round(100 * e, 1) + 0.0:+.1f}" for e in errs)
+
+        rows = [[b["area"], "-" if b["bay"] is None else b["bay"], b["points"],
+                 cm(b["arch_error_m"]) if "arch_error_m" in b else "-",
+                 f"{b['rock_found']:.1%}" if "rock_found" in b else "-",
+                 f"{b['points_off']:.1%}" if "points_off" in b else "-"] for b in bays]
+        out += (f"<p>Per perceived bay: its planes' distance along the tunnel from the true arch middles, the "
+                f"share of the true bay's rock within {100 * r:.0f} cm of a perceived point (the footprint "
+                "the planner asks scan data in; the rest is planned on a bridged guess), and the share of "
+                "its points that are not the bay's rock (farther than 15 cm from it, or over 10 cm into the "
+                "next bay: the arch's flange, the floor, an obstacle, dust).</p>"
+                + _table(rows, ["area", "true bay", "points", "arch planes' error cm (start / end)",
+                                "true rock found", "points off the rock"]))
+    caps = per.get("captures", [])
+    if caps:
+        seen = {c.get("image"): c.get("arches_in_view") for c in q.get("captures", [])}
+        rows = [[c.get("id", i), c.get("image", "-"), c.get("points", "-"), c.get("in_image", "-"),
+                 f"{c.get('arches', '-')}" + (f" of {seen[c.get('image')]}" if seen.get(c.get("image")) is not None
+                                              else ""),
+                 c.get("bays", "-"), "; ".join(c.get("notes") or []) or (c.get("reason") or "-")]
+                for i, c in enumerate(caps)]
+        out += _table(rows, ["capture", "image", "LiDAR points", "in the image", "arches found (in view)",
+                             "bays", "notes"], left=(1, 6))
+    return out + _raw("every perception figure (metrics.json perception)", per)
+
+
+def _closed_loop(loop: dict) -> str:
+    """The second scan, the measured thickness and the touch-up, in words; every figure folded below."""
+    rows = []
+    if "measured_points" in loop:
+        med, p95 = loop.get("measured_median_error_mm", 0), loop.get("measured_p95_error_mm", 0)
+        rows.append(["second scan", f"{loop['measured_points']} points of the bays with a thickness reading; "
+                     f"against the simulated thickness the median error is {med:.0f} mm, the 95th percentile "
+                     f"{p95:.0f} mm"])
+    n = loop.get("touch_up_areas", 0)
+    patch = (f"{n} thin patch(es), {1e3 * loop.get('deficit_m', 0.0):.0f} mm short (median)" if n
+             else "no patch thinner than the target")
+    if "patches_predicted_on_measured" in loop:
+        a, b = loop["patches_predicted_on_measured"]
+        patch += f"; the measured lining within +-10 %: {a:.1%}, with the patches {b:.1%} (predicted)"
+    if loop.get("patches_rejected"):
+        patch += f"; not sprayed: {loop['patches_rejected']}"
+    if loop.get("touch_up_error"):
+        patch += f"; not planned: {loop['touch_up_error']}"
+    rows.append(["thin patches", patch])
+    seams = loop.get("seam_passes")
+    if seams is not None or loop.get("seam_error"):
+        kept = [s for s in seams or [] if not s.get("dropped")]
+        txt = (f"not planned: {loop['seam_error']}" if loop.get("seam_error")
+               else f"{len(kept)} of {len(seams)} kept (table above)" if seams else "none needed")
+        rows.append(["seam passes", txt])
+    if loop.get("touch_up_time_s"):
+        rows.append(["touch-up", f"{loop['touch_up_time_s']:.0f} s (trajectory_touch_up.json)"])
+    else:
+        rows.append(["touch-up", loop.get("touch_up_rejected", "none")])
+    return ("<h2>Closed loop (second scan, measured thickness, touch-up)</h2>"
+            "<p>What the lining is after it: the table at the top (\"after touch-up\").</p>"
+            + _table(rows, ["step", "what it did"], left=(0, 1))
+            + _raw("every closed-loop figure (metrics.json closed_loop)", loop))
+
+
+def _interlock(lock: dict) -> str:
+    """The spray interlock's verdict on the trajectory, and its figures."""
+    if lock.get("stopped"):
+        why = {"cone": "in the spray cone", "boom": "near the boom"}.get(lock.get("reason"), lock.get("reason"))
+        txt = (f"The boom stops and the spray goes off at {lock.get('cut_time', 0):.1f} s of the trajectory "
+               f"(a {lock.get('stop_duration', 0):.1f} s stop): person {lock.get('person')} "
+               f"{html.escape(str(why))}, {lock.get('clearance', 0):.2f} m away "
+               "(trajectory_interlocked.json is what the rig runs).")
+    else:
+        txt = "No stop: nobody came near the spray cone or the boom."
+    seen = f"people seen: {lock.get('people_seen', 0)}, obstacles seen: {lock.get('obstacles_seen', 0)}"
+    return (f"<h2>Safety: spray interlock</h2><p>{txt} ({seen}).</p>"
+            + _raw("every interlock figure (metrics.json interlock)", lock))
 
 
 def build_report(run_dir: str | Path) -> str:
@@ -147,11 +295,7 @@ def build_report(run_dir: str | Path) -> str:
                  "within 10 %", "after touch-up", "spray s", "lower bound s"]))
     parts.append(f"<p>efficiency (lower bounds / trajectory time): {cov['efficiency']:.3f}</p>")
     # verifier
-    ver = metrics.get("verify", {})
-    ok = ver.get("ok")
-    vrows = [[k, ver.get("violations", {}).get(k, 0), f"{v:.4g}"] for k, v in ver.get("worst", {}).items()]
-    parts.append(f"<h2>Verifier: <span class='{'ok' if ok else 'bad'}'>{'OK' if ok else 'FAILED'}</span></h2>"
-                 + _table(vrows, ["check", "violations", "worst"]))
+    parts.append(_verifier(metrics.get("verify", {}), metrics.get("spray", {})))
     # 3-D view
     robot = load_robot()
     spray_idx = np.flatnonzero(traj.spray_on)[::25]
@@ -240,8 +384,7 @@ def build_report(run_dir: str | Path) -> str:
                      f"{rescan.get('bays_added', 0)}</p>"
                      + _table(srows, ["bay", "unmeasured m2", "centre (base_link) m", "z m", "view joints"]))
     # perception quality and closed loop
-    parts.append("<h2>Perception against simulator truth</h2><pre>"
-                 + html.escape(json.dumps(metrics.get("perception", {}), indent=1)[:4000]) + "</pre>")
+    parts.append(_perception(metrics.get("perception", {}), metrics.get("spray", {})))
     loop = metrics.get("closed_loop", {})
     seams = loop.get("seam_passes", [])
     if seams:
@@ -284,11 +427,9 @@ def build_report(run_dir: str | Path) -> str:
                      "this page knows how thick the lining is; check it by hand. The strips under the flanges "
                      "are left out (no scan sees them; the seam passes above cover them).</p>"
                      + _table(brows, ["bay", "unmeasured m2", "z m"]))
-    parts.append("<h2>Closed loop (second scan, measured thickness, touch-up)</h2><pre>"
-                 + html.escape(json.dumps(loop, indent=1)) + "</pre>")
-    if "interlock" in metrics:
-        parts.append("<h2>Safety: spray interlock</h2><pre>"
-                     + html.escape(json.dumps(metrics["interlock"], indent=1)) + "</pre>")
+    parts.append(_closed_loop(loop))
+    if metrics.get("interlock"):
+        parts.append(_interlock(metrics["interlock"]))
     parts.append("<h2>Stage wall times</h2>" + _table([[k, f"{v:.2f}"] for k, v in metrics.get("stages_s", {}).items()],
                                                      ["stage", "s"]))
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>sprayplan report</title>"

@@ -197,3 +197,36 @@ def test_the_thickness_check_reports_the_rock_it_has_no_reading_of():
     # a bay without one reading is unmeasured all over
     rep = thickness_unmeasured([a0], np.full(len(a0.points), np.nan), params)
     assert 0.85 * 21.0 * 0.9 < rep[0]["area_m2"] < 0.85 * 21.7, rep[0]
+
+
+def test_perceived_bays_are_judged_against_the_true_bay_they_lie_in():
+    """The report's perception table: arch plane errors along the tunnel, the true rock found
+    within a footprint, and the points that are not the bay's rock."""
+    from perception.area import SprayArea
+    from sprayplan.pipeline import areas_against_truth
+    from tests.planner_data import synth_bay
+
+    rock = synth_bay(10.075, 10.925, noise=0.0)
+    c0, c1 = rock.arch_x
+    R, A = rock.points, np.full(len(rock.points), 0.04 ** 2)
+    axis = np.array([1.0, 0.0, 0.0])
+    bays = [(c0 - 1.0, c0), (c0, c1)]
+    exact = areas_against_truth([synth_bay(10.075, 10.925, area_id=3)], R, A, axis, bays, 0.3)[0]
+    assert exact["area"] == 3 and exact["bay"] == 1
+    assert exact["arch_error_m"] == pytest.approx([0.0, 0.0], abs=1e-6)
+    assert exact["rock_found"] == 1.0 and exact["points_off"] < 0.01  # 5 mm of noise
+    # planes 5 cm late along the tunnel, a tenth more points on the floor, half the bay seen
+    a = synth_bay(10.075, 10.925)
+    planes = a.arch_planes.copy()
+    planes[:, 3] -= 0.05
+    floor = np.c_[np.linspace(c0, c1, len(a.points) // 10), np.zeros(len(a.points) // 10),
+                  np.full(len(a.points) // 10, -0.5)]
+    seen = a.points[:, 0] < 0.5 * (c0 + c1)
+    P = np.r_[a.points[seen], floor]
+    N = np.r_[a.normals[seen], np.tile([0.0, 0.0, 1.0], (len(floor), 1))]
+    odd = SprayArea(0, P, N, (c0 + 0.05, c1 + 0.05), planes, 1.0)
+    q = areas_against_truth([odd], R, A, axis, bays, 0.3)[0]
+    assert q["arch_error_m"] == pytest.approx([0.05, 0.05], abs=1e-6)
+    assert q["points_off"] == pytest.approx(len(floor) / len(P), abs=0.01)
+    # the rock found: the half seen and a footprint beyond it
+    assert q["rock_found"] == pytest.approx((0.5 * (c1 - c0) + 0.3) / (c1 - c0), abs=0.05)

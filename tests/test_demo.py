@@ -112,6 +112,32 @@ def test_demo_writes_every_file(run_dir):
         # (measured 0.9754 / 0.9875 against 0.9742 / 0.9877): none dropped
         assert sp["dropped"] is None and abs(sp["planned_within_10pct"] - sp["predicted_within_10pct"][1]) < 0.03
         assert f"{sp['planned_within_10pct']:.0%}" in html
+    # the verifier's verdict is the joint limits and keep-off; the nozzle against the true rock is
+    # reported as shares of the spray samples, not as a failure (the page said "FAILED" until the
+    # eighteenth session, on every scene)
+    assert "joint limits and keep-off OK" in html and "FAILED" not in html
+    share = v["geometry_violation_share"]
+    assert f"{v['violations']['standoff']} ({share['standoff']:.1%}) off 1.50 m +- 5 cm" in html
+    assert f"{v['violations']['angle']} ({share['angle']:.1%}) over 10 deg" in html
+    # perception against the truth, per bay (measured: planes within 0.4 cm, all of the rock
+    # found, 0.1-0.2 % of the points off it), recomputed here: where each perceived plane meets
+    # the line along x through the area's centroid, against the true arch (the default rig
+    # stands at the world's origin, so base_link x is world x)
+    truth = json.loads((run_dir / "capture" / "truth.json").read_text())
+    assert truth["rig_pose"] == [0.0, 0.0, 0.0, 0.0]
+    arches = [a_["x"] for a_ in truth["arches"]]
+    q = m["perception"]["quality"]["bays"]
+    assert [b["bay"] for b in q] == [b["area"] for b in q] == [0, 1, 2]
+    for b, a in zip(q, areas["areas"], strict=True):
+        c = np.mean(a["points"], axis=0)
+        at = sorted(-(pl[3] + pl[1] * c[1] + pl[2] * c[2]) / pl[0] for pl in a["arch_planes"])
+        assert b["arch_error_m"] == pytest.approx([at[0] - arches[b["bay"]], at[1] - arches[b["bay"] + 1]], abs=1e-3)
+        assert max(abs(e) for e in b["arch_error_m"]) < 0.01 and b["rock_found"] > 0.99 and b["points_off"] < 0.01
+        assert f"<td>{b['points']}</td>" in html and f"{b['rock_found']:.1%}" in html
+    assert "<th>true rock found</th>" in html and "<details><summary>every perception figure" in html
+    found = [c["arches_found"] for c in m["perception"]["quality"]["captures"]]
+    assert found == [c["arches"] for c in m["perception"]["captures"]]
+    assert all(c["arches_in_view"] >= c["arches_found"] for c in m["perception"]["quality"]["captures"])
 
 
 def _independent_thickness(G, pick, traj, Q, reb, sig_ref, so, reach=1):
@@ -294,6 +320,26 @@ def test_report_names_a_seam_pass_dropped_as_planned_and_reads_older_runs(run_di
 
     page = _report_after(run_dir, tmp_path / "older", older)
     assert "Kept in the touch-up." in page and "dropped:" not in page
+
+
+def test_report_says_when_the_joint_limits_fail_and_reads_runs_without_the_truth_tables(run_dir, tmp_path):
+    """`sprayplan report DIR`: the verifier's verdict is the joint limits and keep-off; a run folder
+    from before the perception table and the standoff band's record still renders."""
+    def broken(m):
+        m["verify"].update(limits_ok=False, ok=False)
+        m["verify"]["violations"]["velocity"] = 12
+
+    page = _report_after(run_dir, tmp_path, broken)
+    assert "joint limits and keep-off FAILED" in page and "12 violations" in page
+
+    def older(m):
+        for k in ("bays", "captures"):
+            del m["perception"]["quality"][k]
+        del m["verify"]["standoff_tol_m"]
+
+    page = _report_after(run_dir, tmp_path / "older", older)
+    assert "joint limits and keep-off OK" in page and "off the standoff band" in page
+    assert "Bays found: 3 of 3" in page and "<th>true rock found</th>" not in page
 
 
 def _demo_of(name: str, out):
