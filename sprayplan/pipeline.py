@@ -418,7 +418,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     interlock = None
     if getattr(scene, "obstacles", ()):
         interlock = st.run("safety and interlock", _safety_interlock, scene, capture_dir, out, robot, traj)
-    write_thickness_ply(out / "thickness.ply", P, cov_after.thickness)
+    write_thickness_ply(out / "thickness.ply", P, cov_after.thickness, before_touch_up=cov.thickness)
     cov_json = cov.to_json()
     cov_json["after_touch_up"] = cov_after.to_json()
     write_json_atomic(out / "coverage.json", cov_json)

@@ -41,7 +41,11 @@ def _png_b64(img: np.ndarray) -> str:
     return "data:image/png;base64," + base64.b64encode(buf.tobytes()).decode("ascii")
 
 
-def _heatmap(T: np.ndarray, lo: float, hi: float, scale: int = 3) -> np.ndarray:
+def _heatmap(T: np.ndarray, lo: float, hi: float, scale: int = 3, target: float | None = None) -> np.ndarray:
+    """Colour map of a thickness grid (the profile along its rows, the foot at the bottom).
+
+    With ``target``, the cells off +-10 % of it are outlined in black.
+    """
     import cv2
 
     u = np.clip((np.nan_to_num(T, nan=lo) - lo) / max(hi - lo, 1e-9), 0, 1)
@@ -49,7 +53,13 @@ def _heatmap(T: np.ndarray, lo: float, hi: float, scale: int = 3) -> np.ndarray:
     img[~np.isfinite(T)] = 200
     # x along the tunnel is short (a bay is 1 m) and the profile long: stretch x to at least 200 px
     sx = max(scale, int(np.ceil(200 / max(img.shape[1], 1))))
-    return cv2.resize(img[::-1], (img.shape[1] * sx, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+    size = (img.shape[1] * sx, img.shape[0] * scale)
+    big = cv2.resize(img[::-1], size, interpolation=cv2.INTER_NEAREST)
+    if target is not None:
+        off = (np.isfinite(T) & (np.abs(T - target) > 0.1 * target)).astype(np.uint8)[::-1]
+        m = cv2.resize(off, size, interpolation=cv2.INTER_NEAREST)
+        big[(m > 0) & (cv2.erode(m, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE) == 0)] = 0
+    return big
 
 
 def _colorbar(lo: float, hi: float) -> str:
@@ -317,15 +327,24 @@ def build_report(run_dir: str | Path) -> str:
     grid = metrics.get("thickness_grid")
     if grid:
         T = thick.reshape(grid["ns"], grid["nx"])
+        before = ply.fields.get("thickness_before_touch_up")  # older run folders: the final lining only
+        T0 = None if before is None else np.asarray(before, float).reshape(T.shape)
         xs = np.asarray(grid["x"])
         lo, hi = 0.5 * target, 1.5 * target
         imgs = []
-        for b in after["bays"]:
+        for b, b0 in zip(after["bays"], cov["bays"], strict=True):
             m = (xs >= b["x_range"][0]) & (xs <= b["x_range"][1])
-            imgs.append(f"<figure style='display:inline-block'><img src='{_png_b64(_heatmap(T[:, m], lo, hi))}'>"
+            maps = ([] if T0 is None else [(T0, f"before the touch-up, {b0['within_10pct']:.1%} within")]) \
+                + [(T, f"{'after the touch-up, ' if T0 is not None else ''}{b['within_10pct']:.1%} within")]
+            cells = "".join(f"<figure style='display:inline-block;margin:4px'><img src='"
+                            f"{_png_b64(_heatmap(G[:, m], lo, hi, target=target))}'><figcaption class='small'>"
+                            f"{html.escape(what)}</figcaption></figure>" for G, what in maps)
+            imgs.append(f"<figure style='display:inline-block;vertical-align:top'>{cells}"
                         f"<figcaption>bay {b['id']}: x {b['x_range'][0]:.2f}-{b['x_range'][1]:.2f} m "
                         f"(horizontal), profile foot to foot (vertical)</figcaption></figure>")
-        parts.append("<h2>Thickness maps after touch-up (unrolled along the profile)</h2>" + _colorbar(lo, hi)
+        title = "before and after the touch-up" if T0 is not None else "after touch-up"
+        parts.append(f"<h2>Thickness maps {title} (unrolled along the profile)</h2>" + _colorbar(lo, hi)
+                     + "<p class='small'>outlined in black: off +-10 % of the target; grey: no rock cell</p>"
                      + "".join(imgs))
     # joints against limits
     t = traj.time_from_start

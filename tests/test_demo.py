@@ -135,6 +135,10 @@ def test_demo_writes_every_file(run_dir):
         assert max(abs(e) for e in b["arch_error_m"]) < 0.01 and b["rock_found"] > 0.99 and b["points_off"] < 0.01
         assert f"<td>{b['points']}</td>" in html and f"{b['rock_found']:.1%}" in html
     assert "<th>true rock found</th>" in html and "<details><summary>every perception figure" in html
+    assert "Thickness maps before and after the touch-up" in html
+    for b0, b1 in zip(cov["bays"], cov["after_touch_up"]["bays"], strict=True):
+        assert f"before the touch-up, {b0['within_10pct']:.1%} within" in html
+        assert f"after the touch-up, {b1['within_10pct']:.1%} within" in html
     found = [c["arches_found"] for c in m["perception"]["quality"]["captures"]]
     assert found == [c["arches"] for c in m["perception"]["captures"]]
     assert all(c["arches_in_view"] >= c["arches_found"] for c in m["perception"]["quality"]["captures"])
@@ -213,6 +217,11 @@ def test_coverage_agrees_with_an_independent_recomputation(run_dir):
     # mesh's own normals and every sample: they agree closely, not bit for bit
     rel = np.abs(thick[pick] - final) / np.maximum(final, 5e-3)
     assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
+    # the PLY also holds the main job's thickness alone, which the report's maps show before the
+    # touch-up
+    first = np.asarray(ply.fields["thickness_before_touch_up"], float)
+    rel = np.abs(first[pick] - before) / np.maximum(before, 5e-3)
+    assert np.median(rel) < 0.03 and np.all(rel < 0.25), rel
     if touch:
         # the strip along the job's first arch (the middle line of the rock grid there), which
         # the seam passes fill: thin after the job, within +-10 % after the touch-up, recomputed
@@ -249,8 +258,9 @@ def test_report_loads_in_headless_chromium(run_dir, tmp_path):
     assert img.std() > 20  # plots drawn, not a blank page
 
 
-def _report_after(run_dir, tmp_path, edit) -> str:
-    """``sprayplan report`` on a copy of the demo's run whose metrics.json ``edit(m)`` changed; the page."""
+def _report_after(run_dir, tmp_path, edit, edit_files=None) -> str:
+    """``sprayplan report`` on a copy of the demo's run whose metrics.json ``edit(m)`` changed (and
+    whose files ``edit_files(run)`` did); the page."""
     import shutil
 
     run = tmp_path / "run"
@@ -258,6 +268,8 @@ def _report_after(run_dir, tmp_path, edit) -> str:
     m = json.loads((run / "metrics.json").read_text())
     edit(m)
     (run / "metrics.json").write_text(json.dumps(m))
+    if edit_files is not None:
+        edit_files(run)
     r = subprocess.run([sys.executable, "-m", "sprayplan", "report", str(run)], cwd=REPO, capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -337,9 +349,17 @@ def test_report_says_when_the_joint_limits_fail_and_reads_runs_without_the_truth
             del m["perception"]["quality"][k]
         del m["verify"]["standoff_tol_m"]
 
-    page = _report_after(run_dir, tmp_path / "older", older)
+    def final_only(run):  # thickness.ply as it was until the eighteenth session
+        from perception.io import read_ply
+        from sprayplan.commands.coverage import write_thickness_ply
+
+        ply = read_ply(run / "thickness.ply")
+        write_thickness_ply(run / "thickness.ply", ply.points, np.asarray(ply.fields["thickness"], float))
+
+    page = _report_after(run_dir, tmp_path / "older", older, final_only)
     assert "joint limits and keep-off OK" in page and "off the standoff band" in page
     assert "Bays found: 3 of 3" in page and "<th>true rock found</th>" not in page
+    assert "Thickness maps after touch-up" in page and "before the touch-up," not in page
 
 
 def _demo_of(name: str, out):

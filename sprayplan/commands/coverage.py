@@ -32,14 +32,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def write_thickness_ply(path: Path, points: np.ndarray, thickness: np.ndarray) -> None:
-    """PLY of the surface points with a float ``thickness`` property [m] and colours."""
+def write_thickness_ply(path: Path, points: np.ndarray, thickness: np.ndarray,
+                        before_touch_up: np.ndarray | None = None) -> None:
+    """PLY of the surface points with a float ``thickness`` property [m] and colours.
+
+    ``before_touch_up`` (the demo): the main job's thickness alone, as a second float property
+    ``thickness_before_touch_up`` [m]; ``thickness`` and the colours are the final lining's.
+    """
     from perception.cloud import PointCloud
     from perception.io import encode_ply
     from perception.thickness.colour import thickness_colours
     from sprayplan.io import write_bytes_atomic
 
-    cloud = PointCloud(points, {"thickness": np.asarray(thickness, float)}, "base_link")
+    fields = {"thickness": np.asarray(thickness, float)}
+    if before_touch_up is not None:
+        fields["thickness_before_touch_up"] = np.asarray(before_touch_up, float)
+    cloud = PointCloud(points, fields, "base_link")
     write_bytes_atomic(path, encode_ply(cloud, thickness_colours(thickness)))
 
 
