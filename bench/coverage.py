@@ -1,0 +1,72 @@
+"""Coverage benchmark: the deposition model over a job's surface, against touching every point.
+
+Run: `make bench` or `.venv/bin/python -m bench.coverage`. Synthetic: the three-bay job of
+bench/planner.py (the default scene's tunnel, bays at x = 10-13 m), planned with the defaults,
+and its coverage on the same bays sampled 10 cm apart (the demo judges on the simulated rock's
+0.1 m grid; a denser surface costs as many more points per footprint). Ours: `simulate_coverage`, which touches
+only the surface points within 4 footprint sigmas of where each spray sample's axis meets the
+surface (a k-d tree). Baseline, timed in the same run: the same model evaluated at every surface
+point for every sample (`deposit` with an unbounded reach), on every STRIDE-th spray sample, its
+time scaled by STRIDE; the thickness of both on that subset shows what the 4-sigma reach leaves
+out. Issue 8's goal: the default demo's coverage in under 10 s on 2 cores.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+import warnings
+
+import numpy as np
+
+from kinematics import load_robot
+from planner import SprayParams, plan_areas
+from planner.coverage import deposit, nozzle_poses, simulate_coverage
+from tests.planner_data import synth_bay
+
+STRIDE = 20  # the baseline's spray samples: every STRIDE-th
+
+
+def main() -> None:
+    warnings.simplefilter("ignore")
+    robot = load_robot()
+    params = SprayParams()
+    bays = [synth_bay(10.075 + k, 10.925 + k, k, seed=k) for k in range(3)]
+    traj = plan_areas(bays, robot, params).trajectory
+    grid = [synth_bay(10.075 + k, 10.925 + k, k, step=0.1, seed=k) for k in range(3)]
+    P = np.concatenate([b.points for b in grid])
+    N = np.concatenate([b.normals for b in grid])
+    A = np.full(len(P), 0.1 ** 2)
+    ranges = [(b.arch_x[0], b.arch_x[1]) for b in bays]
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        cov = simulate_coverage(traj, robot, P, N, A, ranges, params.target_thickness)
+        times.append(time.perf_counter() - t0)
+    O, Ax, _ = nozzle_poses(traj, robot)
+    sub = slice(0, None, STRIDE)
+    sp = traj.spray
+    args = (traj.dt, sp["flow_rate_m3_s"], sp["rebound"], sp["sigma_ref"], sp["standoff"])
+    ours_t, dense_t = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        ours_sub = deposit(P, N, O[sub], Ax[sub], *args)
+        ours_t.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        dense = deposit(P, N, O[sub], Ax[sub], *args, reach_sigmas=1e6, chunk=40)
+        dense_t.append(time.perf_counter() - t0)
+    ours, ours_sub_s, dense_s = statistics.median(times), statistics.median(ours_t), statistics.median(dense_t)
+    print("coverage benchmark (synthetic three-bay job, AMV 4200H), medians on this machine")
+    print(f"surface {len(P)} points, {len(O)} spray samples over {traj.spray_time:.0f} s of spray")
+    print(f"ours (4-sigma reach, k-d tree): median {ours:.2f} s over 3 runs (goal: under 10 s on 2 cores); "
+          f"within +-10 %: " + " / ".join(f"{b.within_10pct:.3f}" for b in cov.bays))
+    print(f"on every {STRIDE}th spray sample, medians of 3: every point {dense_s:.2f} s, ours {ours_sub_s:.2f} s "
+          f"(ratio {dense_s / ours_sub_s:.1f}); scaled to the whole job, every point would take about "
+          f"{dense_s * STRIDE:.0f} s against ours {ours:.2f} s with the nozzle's forward kinematics")
+    err = np.abs(dense - ours_sub)  # [m]
+    print(f"what the reach leaves out, on those samples: at most {err.max() * 1e6:.2f} um of "
+          f"{dense.max() * 1e3:.2f} mm ({err.max() / dense.max():.1e} of the largest thickness)")
+
+
+if __name__ == "__main__":
+    main()
