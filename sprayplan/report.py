@@ -218,12 +218,14 @@ def _perception(per: dict, spray: dict) -> str:
     if caps:
         seen = {c.get("image"): c.get("arches_in_view") for c in q.get("captures", [])}
         rows = [[c.get("id", i), c.get("image", "-"), c.get("points", "-"), c.get("in_image", "-"),
-                 f"{c.get('arches', '-')}" + (f" of {seen[c.get('image')]}" if seen.get(c.get("image")) is not None
+                 f"{c.get('arches', '-')}" + (f" / {seen[c.get('image')]}" if seen.get(c.get("image")) is not None
                                               else ""),
                  c.get("bays", "-"), "; ".join(c.get("notes") or []) or (c.get("reason") or "-")]
                 for i, c in enumerate(caps)]
-        out += _table(rows, ["capture", "image", "LiDAR points", "in the image", "arches found (in view)",
-                             "bays", "notes"], left=(1, 6))
+        out += ("<p>Per capture: the arches the camera's detector found in its image against those the image "
+                "shows (truth; more found is a false one, which the scan may reject: see the notes).</p>"
+                + _table(rows, ["capture", "image", "LiDAR points", "in the image", "arches found / in view",
+                                "bays", "notes"], left=(1, 6)))
     return out + _raw("every perception figure (metrics.json perception)", per)
 
 
