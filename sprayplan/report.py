@@ -264,6 +264,17 @@ def _closed_loop(loop: dict) -> str:
             + _raw("every closed-loop figure (metrics.json closed_loop)", loop))
 
 
+def _with_touch_up(cov: dict, loop: dict, job_s: float) -> str:
+    """The main job's time and efficiency, and the rig's with the touch-up the closed loop kept."""
+    line = f"<p>The main job: {job_s:.0f} s, efficiency {cov['efficiency']:.3f}"
+    after = cov.get("after_touch_up")
+    if loop.get("touch_up_time_s") and after and "total_time_s" in after:
+        line += (f". With the touch-up the closed loop kept (trajectory_touch_up.json, "
+                 f"{loop['touch_up_time_s']:.0f} s): {after['total_time_s']:.0f} s, efficiency "
+                 f"{after['efficiency']:.3f} against the same physical bound")
+    return line + ".</p>"
+
+
 def _interlock(lock: dict) -> str:
     """The spray interlock's verdict on the trajectory, and its figures."""
     if lock.get("stopped"):
@@ -371,7 +382,8 @@ def build_report(run_dir: str | Path) -> str:
     parts.append("<h2>Time budget</h2>" + _table(trows, ["bay", "spray s", "turnarounds and moves s",
                                                       "of the moves: detours round obstacles",
                                                       "physical bound s", "efficiency"])
-                 + f"<p>transfers (approach, between bays, retreat): {traj.duration - bay_total:.0f} s</p>")
+                 + f"<p>transfers (approach, between bays, retreat): {traj.duration - bay_total:.0f} s</p>"
+                 + _with_touch_up(cov, metrics.get("closed_loop", {}), traj.duration))
     # reachability
     rrows = []
     for b in plan.get("bays", []):

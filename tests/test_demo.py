@@ -136,6 +136,10 @@ def test_demo_writes_every_file(run_dir):
         assert f"<td>{b['points']}</td>" in html and f"{b['rock_found']:.1%}" in html
     assert "<th>true rock found</th>" in html and "<details><summary>every perception figure" in html
     assert "Thickness maps before and after the touch-up" in html
+    # the time budget gives the rig's time with the touch-up too (measured: 2789 + 400 s, 0.806)
+    tu = cov["after_touch_up"]
+    assert tu["total_time_s"] == pytest.approx(m["plan"]["total_time_s"] + m["closed_loop"]["touch_up_time_s"], abs=0.1)
+    assert f"{tu['total_time_s']:.0f} s, efficiency {tu['efficiency']:.3f} against the same physical bound" in html
     for b0, b1 in zip(cov["bays"], cov["after_touch_up"]["bays"], strict=True):
         assert f"before the touch-up, {b0['within_10pct']:.1%} within" in html
         assert f"after the touch-up, {b1['within_10pct']:.1%} within" in html
