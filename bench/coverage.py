@@ -18,10 +18,12 @@ import time
 import warnings
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from kinematics import load_robot
 from planner import SprayParams, plan_areas
-from planner.coverage import deposit, nozzle_poses, simulate_coverage
+from planner.coverage import deposit, nozzle_poses, point_areas, simulate_coverage
+from sim.profile import arch_profile
 from tests.planner_data import synth_bay
 
 STRIDE = 20  # the baseline's spray samples: every STRIDE-th
@@ -63,9 +65,26 @@ def main() -> None:
     print(f"on every {STRIDE}th spray sample, medians of 3: every point {dense_s:.2f} s, ours {ours_sub_s:.2f} s "
           f"(ratio {dense_s / ours_sub_s:.1f}); scaled to the whole job, every point would take about "
           f"{dense_s * STRIDE:.0f} s against ours {ours:.2f} s with the nozzle's forward kinematics")
+    # the area each point stands for, on a user's surface (`sprayplan coverage --surface`): its
+    # Voronoi share from its neighbours, against the median neighbour spacing squared (until the
+    # eighteenth session), on these bays (4 cm grid rows of 10 cm points: the true cell is known)
+    pa_t = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        pa = point_areas(P, N)
+        pa_t.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    d, _ = cKDTree(P).query(P, k=2)
+    spacing_sq = float(np.median(d[:, 1])) ** 2
+    sp_s = time.perf_counter() - t0
     err = np.abs(dense - ours_sub)  # [m]
     print(f"what the reach leaves out, on those samples: at most {err.max() * 1e6:.2f} um of "
           f"{dense.max() * 1e3:.2f} mm ({err.max() / dense.max():.1e} of the largest thickness)")
+    _, _, s_prof = arch_profile(9.0, 3.5, 0.01)
+    true = 3.0 * float(s_prof[-1] - s_prof[0])  # three 1 m bays of the design profile (their rock: +2-8 cm)
+    print(f"point areas of the surface: median {statistics.median(pa_t):.2f} s over 3 runs, sum {pa.sum():.2f} m^2; "
+          f"the median spacing squared: {sp_s:.3f} s, sum {spacing_sq * len(P):.2f} m^2; the design surface "
+          f"{true:.2f} m^2 (bays sharing an arch share its row of points)")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from kinematics.errors import BadInput
 from kinematics.robot import Robot
 from planner.trajectory import JointTrajectory
 
-__all__ = ["BayCoverage", "Coverage", "bay_share", "deposit", "nozzle_poses", "simulate_coverage"]
+__all__ = ["BayCoverage", "Coverage", "bay_share", "deposit", "nozzle_poses", "point_areas", "simulate_coverage"]
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,67 @@ def deposit(points: np.ndarray, normals: np.ndarray, O: np.ndarray, A: np.ndarra
         np.add.at(out, cols[ok], q * rate[ok])
         if on_progress:
             on_progress(min(c0 + chunk, len(O)), len(O))
+    return out
+
+
+def point_areas(points: np.ndarray, normals: np.ndarray, k: int = 20, max_edge: float = 0.5,
+                on_progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """The surface area each point of a cloud stands for [m^2].
+
+    Each point's ``k`` nearest neighbours are laid into its tangent plane (its normal) and
+    triangulated (Delaunay). The point takes its Voronoi part of each triangle it is a corner
+    of (Meyer et al.'s mixed area: a quarter or a half of an obtuse one), so that on a regular
+    grid it takes exactly its cell whichever way a square's diagonal falls, and nothing of a
+    triangle with an edge over ``max_edge`` [m] (a gap in the scan: rock no point stands for).
+    On a LiDAR cloud, dense along its rings and sparse
+    across them, a global spacing is not: the median neighbour spacing squared, used until the
+    eighteenth session, gave a real mine roadway's 1 m bay 5.67 m^2 where this gives 13.05 and
+    the planner's fitted profile 14.5.
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    P = np.asarray(points, float)
+    n = np.asarray(normals, float)
+    if P.ndim != 2 or P.shape[1] != 3 or n.shape != P.shape or len(P) < 4:
+        raise BadInput("surface", f"points and normals must be (M, 3) with M >= 4, got {P.shape}, {n.shape}")
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    _, idx = cKDTree(P).query(P, k=min(k + 1, len(P)))  # sorted: the point itself first
+    # a tangent basis per point
+    ref = np.where(np.abs(n[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(n, ref)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(n, u)
+    out = np.zeros(len(P))
+    tree = cKDTree(P)
+    for i in range(len(P)):
+        V = P[idx[i]] - P[i]  # idx[i][0] is the point itself
+        Q = np.c_[V @ u[i], V @ v[i]]
+        spread = np.linalg.svd(Q - Q.mean(axis=0), compute_uv=False)
+        if spread[1] < 0.25 * spread[0] and k < len(P) - 1:
+            # neighbours along one line (a scan ring much denser than the rings are apart):
+            # four times as many reach the rings beside it
+            V = P[tree.query(P[i], k=min(4 * k + 1, len(P)))[1]] - P[i]
+            Q = np.c_[V @ u[i], V @ v[i]]
+        try:
+            tri = Delaunay(Q)
+        except QhullError:  # its neighbours in a line: no area to share
+            continue
+        s = tri.simplices[(tri.simplices == 0).any(axis=1)]
+        s = np.where(s[:, [1]] == 0, s[:, [1, 2, 0]], np.where(s[:, [2]] == 0, s[:, [2, 0, 1]], s))  # point first
+        q, r = Q[s[:, 1]], Q[s[:, 2]]  # the point itself is Q[0] = 0
+        pq, pr, qr = np.linalg.norm(q, axis=1), np.linalg.norm(r, axis=1), np.linalg.norm(r - q, axis=1)
+        area = 0.5 * np.abs(q[:, 0] * r[:, 1] - q[:, 1] * r[:, 0])
+        keep = (np.maximum.reduce([pq, pr, qr]) <= max_edge) & (area > 1e-15)
+        # the point's Voronoi part of each triangle ("mixed area": a quarter or half of an obtuse one)
+        dot_p = np.einsum("ij,ij->i", q, r)
+        dot_q = np.einsum("ij,ij->i", -q, r - q)
+        dot_r = np.einsum("ij,ij->i", -r, q - r)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vor = (pr ** 2 * dot_q + pq ** 2 * dot_r) / (8 * 2 * area)  # cot = dot / (2 area)
+        part = np.where(dot_p < 0, area / 2, np.where((dot_q < 0) | (dot_r < 0), area / 4, vor))
+        out[i] = float(part[keep].sum())
+        if on_progress and (i % 2000 == 1999 or i == len(P) - 1):
+            on_progress(i + 1, len(P))
     return out
 
 

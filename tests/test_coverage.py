@@ -230,3 +230,30 @@ def test_perceived_bays_are_judged_against_the_true_bay_they_lie_in():
     assert q["points_off"] == pytest.approx(len(floor) / len(P), abs=0.01)
     # the rock found: the half seen and a footprint beyond it
     assert q["rock_found"] == pytest.approx((0.5 * (c1 - c0) + 0.3) / (c1 - c0), abs=0.05)
+
+
+def test_point_areas_hold_a_grid_cell_a_ring_scan_and_no_gap():
+    """The area each surface point stands for (`sprayplan coverage --surface`): a regular grid's cell,
+    a ring-like scan's row spacing times its point spacing (the median neighbour spacing squared,
+    used until the eighteenth session, took it for the point spacing alone: 20 times too small), and
+    nothing of a gap wider than `max_edge`."""
+    from planner.coverage import point_areas
+
+    g = np.arange(0.0, 2.0001, 0.1)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    P = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size)]
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    A = point_areas(P, N)
+    inner = (P[:, 0] > 0.05) & (P[:, 0] < 1.95) & (P[:, 1] > 0.05) & (P[:, 1] < 1.95)
+    assert A[inner] == pytest.approx(0.01, rel=1e-6)
+    assert A.sum() == pytest.approx(4.0, rel=0.01)  # the grid's hull, 2 m x 2 m
+    # rings: rows 0.2 m apart, points 1 cm along them, on a tilted plane (its own normal)
+    xr, yr = np.meshgrid(np.arange(0.0, 3.0001, 0.01), np.arange(0.0, 2.0001, 0.2), indexing="ij")
+    R = np.c_[xr.ravel(), yr.ravel(), 0.5 * yr.ravel()]
+    nr = np.tile(np.array([0.0, -0.5, 1.0]) / np.hypot(0.5, 1.0), (len(R), 1))
+    ar = point_areas(R, nr)
+    mid = (R[:, 0] > 0.5) & (R[:, 0] < 2.5) & (R[:, 1] > 0.3) & (R[:, 1] < 1.7)
+    assert np.median(ar[mid]) == pytest.approx(0.01 * 0.2 * np.hypot(1.0, 0.5), rel=0.05)
+    # a gap 0.7 m wide (no point at x 0.7-1.2 m) across the grid stands for no area
+    gap = (P[:, 0] > 0.65) & (P[:, 0] < 1.25)
+    assert point_areas(P[~gap], N[~gap]).sum() == pytest.approx(4.0 - 0.7 * 2.0, rel=0.01)  # x 0.6-1.3 m

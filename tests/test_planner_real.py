@@ -101,6 +101,20 @@ def test_mine_section_from_the_command_line_verifies_with_out_of_tolerance_parts
     assert report["verify"]["ok"] and report["spray"]["skip_out_of_tolerance"] is True
     bay = report["bays"][0]
     assert bay["out_of_tolerance"] and bay["unreachable_m2"] < 0.15 * bay["area_m2"]
+    # and its lining, `sprayplan coverage` on the same real surface: each point's area from its
+    # neighbours in its tangent plane (measured: 13.05 m^2 for the 1 m bay, where the median
+    # neighbour spacing squared gave 5.67 and the planner's fitted profile 14.5; mean 77.7 mm,
+    # 63 % within +-10 % before any touch-up: the rubble feet left out of tolerance and the
+    # strips at both arch planes, which this job ends on)
+    cov = tmp_path / "coverage.json"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "coverage", str(out), "--surface", str(ply), "--bays",
+                        f"{a + 0.5},{b - 0.5}", "--out", str(cov)], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stdout + r.stderr
+    c = json.loads(cov.read_text())["bays"][0]
+    assert 12.0 < c["area_m2"] < 15.0
+    assert 0.07 < c["mean"] < 0.09 and 0.55 < c["within_10pct"] < 0.8, c
+    q = report["spray"]["flow_rate_m3_h"] / 3600 * (1 - report["spray"]["rebound"])
+    assert c["lower_bound_s"] == pytest.approx(c["area_m2"] * 0.1 / q, rel=1e-3)
 
 
 def test_robetarme_panel_with_the_robetarme_arm(robetarme):

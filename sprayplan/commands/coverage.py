@@ -22,7 +22,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "share within +-10 % of the target, spray time and its physical lower bound.")
     p.add_argument("trajectory", type=Path, help="trajectory.json")
     p.add_argument("--surface", type=Path, required=True,
-                   help="surface cloud or mesh (PLY/PCD/XYZ) in the robot's base frame")
+                   help="surface cloud or mesh (PLY/PCD/XYZ) in the robot's base frame, with normals or "
+                        "not; each point stands for its Voronoi share of the surface, from its neighbours in "
+                        "its tangent plane (a gap over 0.5 m stands for no area)")
     p.add_argument("--out", type=Path, required=True, help="coverage.json to write (and <out>.ply beside it)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--bays", default=None, metavar="X0,X1,...", help="bay bounds along x [m]")
@@ -52,18 +54,18 @@ def write_thickness_ply(path: Path, points: np.ndarray, thickness: np.ndarray,
 
 
 def _surface_with_areas(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points, normals and the area each point stands for [m^2].
-
-    Each point stands for the square of the median neighbour spacing.
-    """
-    from scipy.spatial import cKDTree
-
+    """Points, normals and the area each point stands for [m^2] (``planner.coverage.point_areas``)."""
+    from planner.coverage import point_areas
     from sprayplan.commands.plan import load_surface
+    from sprayplan.progress import ProgressBar
 
     P, N = load_surface(path)
-    d, _ = cKDTree(P).query(P, k=2)
-    spacing = float(np.median(d[:, 1]))
-    return P, N, np.full(len(P), spacing * spacing)
+    bar = ProgressBar("surface areas")
+    try:
+        A = point_areas(P, N, on_progress=bar.update)
+    finally:
+        bar.close()
+    return P, N, A
 
 
 def run(args: argparse.Namespace) -> int:
