@@ -88,7 +88,8 @@ STANDOFF_TOL_M = 0.05  # the standoff band a spray-on sample is judged within, +
 def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np.ndarray | None = None,
            surface_normals: np.ndarray | None = None, standoff: float | None = None,
            standoff_tol: float = STANDOFF_TOL_M, max_angle_deg: float = 10.0, keep_off: float = 0.3,
-           rel_tol: float = 1e-3, geometry_stride: int = 1, clearance_every: float = 0.1) -> VerifyReport:
+           rel_tol: float = 1e-3, geometry_stride: int = 1, clearance_every: float = 0.1,
+           keep_off_points: np.ndarray | None = None) -> VerifyReport:
     """Verify ``traj``.
 
     Args:
@@ -100,6 +101,8 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         standoff_tol: allowed standoff error [m]; max_angle_deg: allowed angle [deg].
         keep_off: least distance of the nozzle and the moving links' collision shapes from
             the surface [m].
+        keep_off_points: (K, 3) the cloud the keep-off is checked against (default: the
+            surface): a whole scan where the nozzle is judged on the part it sprays.
         rel_tol: relative slack on the rate limits for finite-difference round-off.
         geometry_stride: check geometry at every k-th sample.
         clearance_every: check the clearance every this many seconds [s].
@@ -167,7 +170,8 @@ def verify(traj: JointTrajectory, robot: Robot | None = None, surface_points: np
         viol["no_surface"] = int(no_hit)
         checked = int(len(so_err_a))
         # Keep-off: nozzle and the moving links' collision shapes, every clearance_every seconds.
-        cl = Clearance(robot, P, cap=keep_off + 0.2)  # clearances beyond keep_off + 0.2 m read as that
+        K = P if keep_off_points is None else np.asarray(keep_off_points, float).reshape(-1, 3)
+        cl = Clearance(robot, K, cap=keep_off + 0.2)  # clearances beyond keep_off + 0.2 m read as that
         qs = q[:: max(int(round(clearance_every / dt)), 1)]
         clear = np.concatenate([cl.of(qs[c0:c0 + 500])[0] for c0 in range(0, len(qs), 500)])
         worst["keep_off"] = float(clear.min())

@@ -93,18 +93,27 @@ def test_mine_section_from_the_command_line_verifies_with_out_of_tolerance_parts
     r = subprocess.run([sys.executable, "-m", "sprayplan", "plan", "--surface", str(ply), "--arches",
                         f"{a + 0.5},{b - 0.5}", "--standoff", "1.2", "--skip-out-of-tolerance", "--out", str(out)],
                        capture_output=True, text=True, cwd=REPO)
-    # measured: 2527 samples turned off, 1.21 of 12.75 m^2 unreachable; without the switch the
-    # verifier fails (1049 of 12906 checked samples off the band) and the command exits 1
+    # measured: 1684 samples turned off, 1.14 of 12.33 m^2 unreachable; without the switch the
+    # verifier fails (672 of 12182 checked samples off the band) and the command exits 1
     assert r.returncode == 0, r.stdout + r.stderr
     assert "OK:" in r.stdout and "spray off on" in r.stdout
     report = json.loads((tmp_path / "traj_report.json").read_text())
     assert report["verify"]["ok"] and report["spray"]["skip_out_of_tolerance"] is True
     bay = report["bays"][0]
     assert bay["out_of_tolerance"] and bay["unreachable_m2"] < 0.15 * bay["area_m2"]
+    # the boom keeps off the whole surface, not only the bay it sprays: checked here on the whole
+    # section (until the eighteenth session the command kept off the bay's points alone, and its
+    # trajectory came 12 cm into the rock beside the bay: 460 of the samples checked under 0.3 m)
+    from kinematics import load_robot
+    from planner import JointTrajectory
+
+    traj = JointTrajectory.from_json(json.loads(out.read_text()))
+    whole = verify(traj, load_robot(), P, N, standoff=1.2, geometry_stride=50)
+    assert whole.violations["keep_off"] == 0 and whole.worst["keep_off"] >= 0.3, whole.summary()
     # and its lining, `sprayplan coverage` on the same real surface: each point's area from its
     # neighbours in its tangent plane (measured: 13.05 m^2 for the 1 m bay, where the median
-    # neighbour spacing squared gave 5.67 and the planner's fitted profile 14.5; mean 77.7 mm,
-    # 63 % within +-10 % before any touch-up: the rubble feet left out of tolerance and the
+    # neighbour spacing squared gave 5.67 and the planner's fitted profile 14.5; mean 76.6 mm,
+    # 62 % within +-10 % before any touch-up: the rubble feet left out of tolerance and the
     # strips at both arch planes, which this job ends on)
     cov = tmp_path / "coverage.json"
     r = subprocess.run([sys.executable, "-m", "sprayplan", "coverage", str(out), "--surface", str(ply), "--bays",

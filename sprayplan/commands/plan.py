@@ -125,7 +125,13 @@ def load_surface(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return P, N
 
 
-def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> list:
+def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> tuple[list, np.ndarray, np.ndarray]:
+    """The areas to plan, and the surface the boom keeps off (points, normals).
+
+    That surface is the areas' points, or with ``--surface`` the whole surface: the boom passes
+    the rock beside a bay too. Until the eighteenth session it kept off the bays alone, and on a
+    real mine roadway a link came 12 cm into the rock beside the bay.
+    """
     from perception.area import areas_from_json
     from planner.plan import area_from_surface
 
@@ -141,13 +147,14 @@ def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> li
             if len(xs) < 2:
                 raise BadInput("--arches", "need at least two arch positions")
             return [area_from_surface(P, N, k, (a, b), robot.base)
-                    for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True))]
-        return [area_from_surface(P, N, 0, frame=robot.base, margin=margin)]
+                    for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True))], P, N
+        return [area_from_surface(P, N, 0, frame=robot.base, margin=margin)], P, N
     if args.areas is None:
         raise BadInput("plan", "give AREAS_FILE or --surface FILE")
     from sprayplan.io import read_json
 
-    return areas_from_json(read_json(args.areas), str(args.areas))
+    areas = areas_from_json(read_json(args.areas), str(args.areas))
+    return areas, np.concatenate([a.points for a in areas]), np.concatenate([a.normals for a in areas])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -161,18 +168,19 @@ def run(args: argparse.Namespace) -> int:
     if args.seam_passes is not None and args.seam_passes.resolve() == args.out.resolve():
         raise BadInput("--seam-passes", "must name another file than --out")
     robot = load_from_args(args)
-    areas = _areas_from_args(args, robot, params.overrun)
+    areas, rock, _ = _areas_from_args(args, robot, params.overrun)
     t0 = time.perf_counter()
     bar = ProgressBar("planning passes")
     try:
-        result = plan_areas(areas, robot, params, on_progress=bar.update)
+        result = plan_areas(areas, robot, params, on_progress=bar.update, keep_off_points=rock)
     finally:
         bar.close()
     t_plan = time.perf_counter() - t0
+    # the nozzle judged on the areas it sprays (the surface the plan follows), the keep-off on all
     pts = np.concatenate([a.points for a in areas])
     nrm = np.concatenate([a.normals for a in areas])
     rep = verify(result.trajectory, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
-                 keep_off=params.keep_off, geometry_stride=2)
+                 keep_off=params.keep_off, geometry_stride=2, keep_off_points=rock)
     views = _rescan_views(areas, robot, params)
     seams, seam_traj, seam_rep, seam_error = [], None, None, None
     if args.seam_passes is not None:
@@ -181,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
 
         bar = ProgressBar("planning seam passes")
         try:
-            seams, seam_traj = plan_seam_passes(areas, robot, params, [result.trajectory], keep_off_points=pts,
+            seams, seam_traj = plan_seam_passes(areas, robot, params, [result.trajectory], keep_off_points=rock,
                                                 on_progress=bar.update)
         except SprayplanError as e:  # the job's own plan is still written and good
             seam_error = str(e)
@@ -189,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
         if seam_traj is not None:
             seam_rep = verify(seam_traj, robot, pts, nrm, params.standoff, max_angle_deg=params.max_angle_deg,
-                              keep_off=params.keep_off, geometry_stride=2)
+                              keep_off=params.keep_off, geometry_stride=2, keep_off_points=rock)
     write_json_atomic(args.out, result.trajectory.to_json(), compact=True)
     if seam_traj is not None:
         write_json_atomic(args.seam_passes, seam_traj.to_json(), compact=True)
