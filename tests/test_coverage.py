@@ -90,6 +90,25 @@ def test_coverage_cli(tmp_path):
     assert set(b) >= {"id", "area_m2", "mean", "min", "max", "within_10pct", "spray_time_s", "lower_bound_s"}
     assert b["mean"] == pytest.approx(0.05, rel=0.15)
     assert out.with_suffix(".ply").is_file()
+    # more trajectory files run after the first, each from where the one before ends: the same
+    # job twice (it ends at rest where it starts) lays twice the lining
+    twice = tmp_path / "twice.json"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "coverage", str(traj), str(traj), "--surface", str(ply),
+                        "--out", str(twice), "--areas", str(areas)], cwd=REPO, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    b2 = json.loads(twice.read_text())["bays"][0]
+    assert b2["mean"] == pytest.approx(2 * b["mean"], rel=1e-6)
+    # one that does not start where the first ends: exit 2, the file and why, nothing written
+    moved = json.loads(traj.read_text())
+    for pt in moved["points"]:
+        pt["positions"][0] += 0.01
+    bad = tmp_path / "moved.json"
+    bad.write_text(json.dumps(moved))
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "coverage", str(traj), str(bad), "--surface", str(ply),
+                        "--out", str(tmp_path / "no.json")], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and "moved.json" in r.stderr and "cannot run after" in r.stderr, r.stderr
+    assert not (tmp_path / "no.json").exists()
 
 
 def test_bay_share_counts_a_boundary_point_half_in_each_bay():

@@ -90,9 +90,10 @@ def test_mine_section_from_the_command_line_verifies_with_out_of_tolerance_parts
     ply = tmp_path / "mine_section.ply"
     o3d.io.write_point_cloud(str(ply), pc)
     out = tmp_path / "traj.json"
+    seams = tmp_path / "seams.json"
     r = subprocess.run([sys.executable, "-m", "sprayplan", "plan", "--surface", str(ply), "--arches",
-                        f"{a + 0.5},{b - 0.5}", "--standoff", "1.2", "--skip-out-of-tolerance", "--out", str(out)],
-                       capture_output=True, text=True, cwd=REPO)
+                        f"{a + 0.5},{b - 0.5}", "--standoff", "1.2", "--skip-out-of-tolerance", "--out", str(out),
+                        "--seam-passes", str(seams)], capture_output=True, text=True, cwd=REPO)
     # measured: 1684 samples turned off, 1.14 of 12.33 m^2 unreachable; without the switch the
     # verifier fails (672 of 12182 checked samples off the band) and the command exits 1
     assert r.returncode == 0, r.stdout + r.stderr
@@ -124,6 +125,16 @@ def test_mine_section_from_the_command_line_verifies_with_out_of_tolerance_parts
     assert 0.07 < c["mean"] < 0.09 and 0.55 < c["within_10pct"] < 0.8, c
     q = report["spray"]["flow_rate_m3_h"] / 3600 * (1 - report["spray"]["rebound"])
     assert c["lower_bound_s"] == pytest.approx(c["area_m2"] * 0.1 / q, rel=1e-3)
+    # with the seam passes along both arch planes run after it (measured: 62 -> 71 %; they lift
+    # their strips from 65-67 to 79-81 % as planned and verify on the section)
+    assert report["seam_passes"]["verify"]["ok"] and len(report["seam_passes"]["passes"]) == 2
+    cov2 = tmp_path / "coverage_seams.json"
+    r = subprocess.run([sys.executable, "-m", "sprayplan", "coverage", str(out), str(seams), "--surface", str(ply),
+                        "--bays", f"{a + 0.5},{b - 0.5}", "--out", str(cov2)], capture_output=True, text=True,
+                       cwd=REPO)
+    assert r.returncode == 0, r.stdout + r.stderr
+    c2 = json.loads(cov2.read_text())["bays"][0]
+    assert c2["within_10pct"] > c["within_10pct"] + 0.05 and c2["mean"] > c["mean"], (c, c2)
 
 
 def test_robetarme_panel_with_the_robetarme_arm(robetarme):

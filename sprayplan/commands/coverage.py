@@ -20,7 +20,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Integrate the reference deposition model (docs/ARCHITECTURE.md) over a surface for "
                     "the spray-on samples of a trajectory file; per bay: area, mean/min/max thickness, "
                     "share within +-10 % of the target, spray time and its physical lower bound.")
-    p.add_argument("trajectory", type=Path, help="trajectory.json")
+    p.add_argument("trajectory", type=Path, nargs="+",
+                   help="trajectory.json; more files are run after it, each starting where the one before "
+                        "ends (the seam passes of `sprayplan plan --seam-passes`, a touch-up): their lining "
+                        "together")
     p.add_argument("--surface", type=Path, required=True,
                    help="surface cloud or mesh (PLY/PCD/XYZ) in the robot's base frame, with normals or "
                         "not; each point stands for its Voronoi share of the surface, from its neighbours in "
@@ -75,7 +78,16 @@ def run(args: argparse.Namespace) -> int:
     from sprayplan.io import read_json, write_json_atomic
     from sprayplan.progress import ProgressBar
 
-    traj = JointTrajectory.from_json(read_json(args.trajectory), str(args.trajectory))
+    traj = None
+    for path in args.trajectory:
+        t = JointTrajectory.from_json(read_json(path), str(path))
+        if traj is None:
+            traj = t
+            continue
+        try:
+            traj = traj.then(t)
+        except BadInput as e:
+            raise BadInput(str(path), f"cannot run after {args.trajectory[0]}: {e.reason}") from None
     robot = load_from_args(args)
     P, N, A = _surface_with_areas(args.surface)
     bays = None
