@@ -142,10 +142,9 @@ def point_areas(points: np.ndarray, normals: np.ndarray, k: int = 20, max_edge: 
     of (Meyer et al.'s mixed area: a quarter or a half of an obtuse one), so that on a regular
     grid it takes exactly its cell whichever way a square's diagonal falls, and nothing of a
     triangle with an edge over ``max_edge`` [m] (a gap in the scan: rock no point stands for).
-    On a LiDAR cloud, dense along its rings and sparse
-    across them, a global spacing is not: the median neighbour spacing squared, used until the
-    eighteenth session, gave a real mine roadway's 1 m bay 5.67 m^2 where this gives 13.05 and
-    the planner's fitted profile 14.5.
+    On a LiDAR cloud, dense along its rings and sparse across them, a global spacing is not: the
+    median neighbour spacing squared, used until the eighteenth session, gave a real mine
+    roadway's 1 m bay 5.67 m^2 where this gives 13.05 and the planner's fitted profile 14.5.
     """
     from scipy.spatial import Delaunay, QhullError
 
@@ -154,14 +153,14 @@ def point_areas(points: np.ndarray, normals: np.ndarray, k: int = 20, max_edge: 
     if P.ndim != 2 or P.shape[1] != 3 or n.shape != P.shape or len(P) < 4:
         raise BadInput("surface", f"points and normals must be (M, 3) with M >= 4, got {P.shape}, {n.shape}")
     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    _, idx = cKDTree(P).query(P, k=min(k + 1, len(P)))  # sorted: the point itself first
+    tree = cKDTree(P)
+    _, idx = tree.query(P, k=min(k + 1, len(P)))  # sorted: the point itself first
     # a tangent basis per point
     ref = np.where(np.abs(n[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     u = np.cross(n, ref)
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     v = np.cross(n, u)
     out = np.zeros(len(P))
-    tree = cKDTree(P)
     for i in range(len(P)):
         V = P[idx[i]] - P[i]  # idx[i][0] is the point itself
         Q = np.c_[V @ u[i], V @ v[i]]

@@ -66,6 +66,8 @@ def _surface_with_areas(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     bar = ProgressBar("surface areas")
     try:
         A = point_areas(P, N, on_progress=bar.update)
+    except BadInput as e:  # say which file
+        raise BadInput(path, e.reason) from None
     finally:
         bar.close()
     return P, N, A

@@ -125,8 +125,8 @@ def load_surface(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return P, N
 
 
-def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> tuple[list, np.ndarray, np.ndarray]:
-    """The areas to plan, and the surface the boom keeps off (points, normals).
+def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> tuple[list, np.ndarray]:
+    """The areas to plan, and the points of the surface the boom keeps off.
 
     That surface is the areas' points, or with ``--surface`` the whole surface: the boom passes
     the rock beside a bay too. Until the eighteenth session it kept off the bays alone, and on a
@@ -147,14 +147,14 @@ def _areas_from_args(args: argparse.Namespace, robot, margin: float = 0.0) -> tu
             if len(xs) < 2:
                 raise BadInput("--arches", "need at least two arch positions")
             return [area_from_surface(P, N, k, (a, b), robot.base)
-                    for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True))], P, N
-        return [area_from_surface(P, N, 0, frame=robot.base, margin=margin)], P, N
+                    for k, (a, b) in enumerate(zip(xs[:-1], xs[1:], strict=True))], P
+        return [area_from_surface(P, N, 0, frame=robot.base, margin=margin)], P
     if args.areas is None:
         raise BadInput("plan", "give AREAS_FILE or --surface FILE")
     from sprayplan.io import read_json
 
     areas = areas_from_json(read_json(args.areas), str(args.areas))
-    return areas, np.concatenate([a.points for a in areas]), np.concatenate([a.normals for a in areas])
+    return areas, np.concatenate([a.points for a in areas])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seam_passes is not None and args.seam_passes.resolve() == args.out.resolve():
         raise BadInput("--seam-passes", "must name another file than --out")
     robot = load_from_args(args)
-    areas, rock, _ = _areas_from_args(args, robot, params.overrun)
+    areas, rock = _areas_from_args(args, robot, params.overrun)
     t0 = time.perf_counter()
     bar = ProgressBar("planning passes")
     try:
