@@ -148,9 +148,10 @@ def _verifier(ver: dict, spray: dict) -> str:
     text = (f"<p>Joint positions, velocities, accelerations and jerks, and the nozzle's and boom's keep-off "
             f"distance from the scanned rock: {'no violation' if not n_lim else f'{n_lim} violations'}.")
     share = ver.get("geometry_violation_share")
+    tol = ver.get("standoff_tol_m")
+    keep = spray.get("keep_off")
     if share is not None:
         n = ver.get("spray_samples", 0)
-        tol = ver.get("standoff_tol_m")
         band = (f"{spray['standoff']:.2f} m +- {100 * tol:.0f} cm" if tol is not None and "standoff" in spray
                 else "the standoff band")
         angle = f"{spray['max_angle_deg']:.0f} deg" if "max_angle_deg" in spray else "the angle limit"
@@ -161,8 +162,6 @@ def _verifier(ver: dict, spray: dict) -> str:
             text += f"; {ver['leaned_share']:.1%} lie in planned leans, judged against their lean"
         text += (". The plan follows the perceived surface; where the rock differs from it (noise, what "
                  "the scans did not see), the jet meets it a little off. These are reported, not limits.")
-    tol = ver.get("standoff_tol_m")
-    keep = spray.get("keep_off")
 
     def worst(k: str, v: float) -> list[str]:
         """The worst value of check ``k`` in words, and its limit."""
@@ -200,6 +199,7 @@ def _perception(per: dict, spray: dict) -> str:
     bays = q.get("bays")
     if bays:
         r = 2 * spray.get("sigma_ref", 0.15)
+
         def cm(errs) -> str:  # signed, and no "-0.0"
             return " / ".join(f"{round(100 * e, 1) + 0.0:+.1f}" for e in errs)
 
