@@ -134,62 +134,150 @@ def deposit(points: np.ndarray, normals: np.ndarray, O: np.ndarray, A: np.ndarra
 
 
 def point_areas(points: np.ndarray, normals: np.ndarray, k: int = 20, max_edge: float = 0.5,
-                on_progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+                on_progress: Callable[[int, int], None] | None = None, tile: float = 1.0) -> np.ndarray:
     """The surface area each point of a cloud stands for [m^2].
 
-    Each point's ``k`` nearest neighbours are laid into its tangent plane (its normal) and
-    triangulated (Delaunay). The point takes its Voronoi part of each triangle it is a corner
-    of (Meyer et al.'s mixed area: a quarter or a half of an obtuse one), so that on a regular
+    The cloud is cut into cubes of ``tile`` [m]. Each cube's points, with those within
+    ``max_edge`` around it that face the same way (normals of either sign), are laid into the
+    cube's mean tangent plane and triangulated (Delaunay) once; the triangles keep their
+    corners' 3-D positions. Each point takes its
+    Voronoi part of each triangle it is a corner of (Meyer et al.'s mixed area: a quarter or a
+    half of an obtuse one), seen in its own tangent plane (its normal), so that on a regular
     grid it takes exactly its cell whichever way a square's diagonal falls, and nothing of a
     triangle with an edge over ``max_edge`` [m] (a gap in the scan: rock no point stands for).
+    A point whose normal is more than 60 deg off its cube's (a fold: a duct, a corner) or
+    whose cube holds too few points to triangulate is done alone, from its ``k`` nearest
+    neighbours in its own tangent plane, as every point was until the nineteenth session (about
+    5 times slower on a real roadway map, 12 times on the demo's rock; and, sampled at random,
+    a cylinder of 4.5 m radius read 1.4 % under its area where the cubes read 0.05 % under).
     On a LiDAR cloud, dense along its rings and sparse across them, a global spacing is not: the
     median neighbour spacing squared, used until the eighteenth session, gave a real mine
-    roadway's 1 m bay 5.67 m^2 where this gives 13.05 and the planner's fitted profile 14.5.
+    roadway's 1 m bay 5.67 m^2 where this gives 12.59 and the planner's fitted profile 14.5.
     """
-    from scipy.spatial import Delaunay, QhullError
-
     P = np.asarray(points, float)
     n = np.asarray(normals, float)
     if P.ndim != 2 or P.shape[1] != 3 or n.shape != P.shape or len(P) < 4:
         raise BadInput("surface", f"points and normals must be (M, 3) with M >= 4, got {P.shape}, {n.shape}")
+    if not (tile > 0 and max_edge > 0):
+        raise BadInput("point_areas", f"tile and max_edge must be > 0, got {tile}, {max_edge}")
     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     tree = cKDTree(P)
-    _, idx = tree.query(P, k=min(k + 1, len(P)))  # sorted: the point itself first
-    # a tangent basis per point
-    ref = np.where(np.abs(n[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    u = np.cross(n, ref)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    v = np.cross(n, u)
     out = np.zeros(len(P))
-    for i in range(len(P)):
-        V = P[idx[i]] - P[i]  # idx[i][0] is the point itself
-        Q = np.c_[V @ u[i], V @ v[i]]
+    alone = np.zeros(len(P), bool)
+    is_core = np.zeros(len(P), bool)
+    cell = np.floor((P - P.min(axis=0)) / tile).astype(np.int64)
+    _, cube, counts = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
+    cube = cube.ravel()
+    order = np.argsort(cube, kind="stable")
+    starts = np.r_[0, np.cumsum(counts)]
+    done = 0
+    for c in range(len(counts)):
+        core = order[starts[c]:starts[c + 1]]
+        if len(core) >= 3:
+            m = np.linalg.eigh(n[core].T @ n[core])[1][:, -1]  # the main direction, either sign
+            m = (n[core] * np.where(n[core] @ m < 0, -1.0, 1.0)[:, None]).sum(axis=0)  # their mean
+            m /= max(float(np.linalg.norm(m)), 1e-12)
+            facing = np.abs(n[core] @ m) >= 0.5
+            alone[core[~facing]] = True
+            if not _cube_parts(P, n, tree, core[facing], m, max_edge, is_core, out):
+                alone[core[facing]] = True
+        else:
+            alone[core] = True
+        done += counts[c]
+        if on_progress:
+            on_progress(done, len(P))
+    idx_alone = np.flatnonzero(alone)
+    if len(idx_alone):
+        out[idx_alone] = _point_areas_alone(P, n, tree, idx_alone, k, max_edge)
+    return out
+
+
+def _cube_parts(P: np.ndarray, n: np.ndarray, tree: cKDTree, core: np.ndarray, m: np.ndarray, max_edge: float,
+                is_core: np.ndarray, out: np.ndarray) -> bool:
+    """Add to ``out`` the areas of the points ``core``, which face about ``m``.
+
+    One Delaunay triangulation in the plane of ``m``, of them and of the points within
+    ``max_edge`` around them that face the same way. False where they cannot be triangulated
+    (too few, in a line).
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    if len(core) == 0:
+        return True
+    lo, hi = P[core].min(axis=0) - max_edge, P[core].max(axis=0) + max_edge
+    near = np.asarray(tree.query_ball_point(0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))), int)
+    near = near[np.all((P[near] >= lo) & (P[near] <= hi), axis=1) & (np.abs(n[near] @ m) >= 0.3)]
+    if len(near) < 3:
+        return False
+    u, v = _tangent_basis(m)
+    try:
+        tri = near[Delaunay(np.c_[P[near] @ u, P[near] @ v]).simplices]
+    except QhullError:  # the points in a line
+        return False
+    is_core[core] = True
+    tri = tri[is_core[tri].any(axis=1)]
+    for j in range(3):  # each corner in turn as the point
+        p, q, r = tri[:, j], tri[:, (j + 1) % 3], tri[:, (j + 2) % 3]
+        sel = is_core[p]
+        p, q, r = p[sel], q[sel], r[sel]
+        Qv, Rv = P[q] - P[p], P[r] - P[p]
+        # seen in the corner's own tangent plane; edges judged in 3-D
+        Qt = Qv - np.einsum("ij,ij->i", Qv, n[p])[:, None] * n[p]
+        Rt = Rv - np.einsum("ij,ij->i", Rv, n[p])[:, None] * n[p]
+        long_edge = np.maximum.reduce([np.einsum("ij,ij->i", Qv, Qv), np.einsum("ij,ij->i", Rv, Rv),
+                                       np.einsum("ij,ij->i", Rv - Qv, Rv - Qv)]) > max_edge ** 2
+        np.add.at(out, p, np.where(long_edge, 0.0, _mixed_parts(Qt, Rt, max_edge)))
+    is_core[core] = False
+    return True
+
+
+def _mixed_parts(Q: np.ndarray, R: np.ndarray, max_edge: float) -> np.ndarray:
+    """A corner's mixed-area part of each triangle (0, Q, R) [m^2].
+
+    Q and R are the triangle's two other corners relative to it (rows, any dimension); a
+    triangle with an edge over ``max_edge`` gives nothing.
+    """
+    qq, rr, qr = np.einsum("ij,ij->i", Q, Q), np.einsum("ij,ij->i", R, R), np.einsum("ij,ij->i", Q, R)
+    area = 0.5 * np.sqrt(np.maximum(qq * rr - qr ** 2, 0.0))
+    dot_q, dot_r = qq - qr, rr - qr  # the angles at Q and at R: (0 - Q) . (R - Q), (0 - R) . (Q - R)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vor = (rr * dot_q + qq * dot_r) / (8 * 2 * area)  # cot = dot / (2 area)
+    part = np.where(qr < 0, area / 2, np.where((dot_q < 0) | (dot_r < 0), area / 4, vor))
+    long_edge = np.maximum.reduce([qq, rr, qq + rr - 2 * qr]) > max_edge ** 2
+    return np.where(long_edge | (area <= 1e-15), 0.0, part)
+
+
+def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors at right angles to each other and to the unit vector n."""
+    u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _point_areas_alone(P: np.ndarray, n: np.ndarray, tree: cKDTree, which: np.ndarray, k: int,
+                       max_edge: float) -> np.ndarray:
+    """``point_areas`` of the points ``which``, each from its own ``k`` nearest neighbours."""
+    from scipy.spatial import Delaunay, QhullError
+
+    _, idx = tree.query(P[which], k=min(k + 1, len(P)))  # sorted: the point itself first
+    out = np.zeros(len(which))
+    for j, i in enumerate(which):
+        u, v = _tangent_basis(n[i])
+        V = P[idx[j]] - P[i]  # idx[j][0] is the point itself
+        Q = np.c_[V @ u, V @ v]
         spread = np.linalg.svd(Q - Q.mean(axis=0), compute_uv=False)
         if spread[1] < 0.25 * spread[0] and k < len(P) - 1:
             # neighbours along one line (a scan ring much denser than the rings are apart):
             # four times as many reach the rings beside it
             V = P[tree.query(P[i], k=min(4 * k + 1, len(P)))[1]] - P[i]
-            Q = np.c_[V @ u[i], V @ v[i]]
+            Q = np.c_[V @ u, V @ v]
         try:
             tri = Delaunay(Q)
         except QhullError:  # its neighbours in a line: no area to share
             continue
         s = tri.simplices[(tri.simplices == 0).any(axis=1)]
         s = np.where(s[:, [1]] == 0, s[:, [1, 2, 0]], np.where(s[:, [2]] == 0, s[:, [2, 0, 1]], s))  # point first
-        q, r = Q[s[:, 1]], Q[s[:, 2]]  # the point itself is Q[0] = 0
-        pq, pr, qr = np.linalg.norm(q, axis=1), np.linalg.norm(r, axis=1), np.linalg.norm(r - q, axis=1)
-        area = 0.5 * np.abs(q[:, 0] * r[:, 1] - q[:, 1] * r[:, 0])
-        keep = (np.maximum.reduce([pq, pr, qr]) <= max_edge) & (area > 1e-15)
-        # the point's Voronoi part of each triangle ("mixed area": a quarter or half of an obtuse one)
-        dot_p = np.einsum("ij,ij->i", q, r)
-        dot_q = np.einsum("ij,ij->i", -q, r - q)
-        dot_r = np.einsum("ij,ij->i", -r, q - r)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vor = (pr ** 2 * dot_q + pq ** 2 * dot_r) / (8 * 2 * area)  # cot = dot / (2 area)
-        part = np.where(dot_p < 0, area / 2, np.where((dot_q < 0) | (dot_r < 0), area / 4, vor))
-        out[i] = float(part[keep].sum())
-        if on_progress and (i % 2000 == 1999 or i == len(P) - 1):
-            on_progress(i + 1, len(P))
+        out[j] = float(_mixed_parts(Q[s[:, 1]], Q[s[:, 2]], max_edge).sum())  # the point itself is Q[0] = 0
     return out
 
 

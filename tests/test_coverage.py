@@ -276,3 +276,32 @@ def test_point_areas_hold_a_grid_cell_a_ring_scan_and_no_gap():
     # a gap 0.7 m wide (no point at x 0.7-1.2 m) across the grid stands for no area
     gap = (P[:, 0] > 0.65) & (P[:, 0] < 1.25)
     assert point_areas(P[~gap], N[~gap]).sum() == pytest.approx(4.0 - 0.7 * 2.0, rel=0.01)  # x 0.6-1.3 m
+
+
+def test_point_areas_cube_by_cube_hold_a_curved_random_scan_and_a_corner():
+    """`point_areas` triangulates the cloud a cube at a time (nineteenth session; each point alone
+    from its 20 neighbours before, 4-5 times slower on a real roadway map): on a tunnel-like
+    cylinder sampled at random and on a wall meeting the floor (whose points face two ways in the
+    corner's cubes) the areas add up to the true surface, whatever the cube size."""
+    from planner.coverage import point_areas
+
+    rng = np.random.default_rng(0)
+    R, n = 4.5, 8000
+    x, th = rng.uniform(0.0, 4.0, n), rng.uniform(0.0, np.pi, n)
+    P = np.c_[x, R * np.cos(th), R * np.sin(th)]
+    N = -np.c_[np.zeros(n), np.cos(th), np.sin(th)]
+    inner = (x > 0.8) & (x < 3.2) & (th > 0.3) & (th < np.pi - 0.3)
+    true = 2.4 * R * (np.pi - 0.6)  # (the random points' cells straddle its edge: 0.7 % less here)
+    sums = [point_areas(P, N, tile=tile)[inner].sum() for tile in (0.7, 1.0, 2.5)]
+    assert sums == pytest.approx([true] * 3, rel=0.01)
+    assert sums == pytest.approx([sums[1]] * 3, rel=0.001)
+    # normals of either sign (an unoriented cloud) stand for the same area
+    flip = np.where(rng.random(n) < 0.5, -1.0, 1.0)[:, None]
+    assert point_areas(P, N * flip)[inner].sum() == pytest.approx(sums[1], rel=0.001)
+    m = 6000
+    wall = np.c_[rng.uniform(0.0, 3.0, m), np.zeros(m), rng.uniform(0.0, 2.5, m)]
+    floor = np.c_[rng.uniform(0.0, 3.0, m), rng.uniform(0.0, 2.5, m), np.zeros(m)]
+    C = np.r_[wall, floor]
+    NC = np.r_[np.tile([0.0, 1.0, 0.0], (m, 1)), np.tile([0.0, 0.0, 1.0], (m, 1))]
+    keep = (C[:, 0] > 0.5) & (C[:, 0] < 2.5) & (C[:, 1] < 2.0) & (C[:, 2] < 2.0)
+    assert point_areas(C, NC)[keep].sum() == pytest.approx(2.0 * 2.0 * 2.0, rel=0.015)
