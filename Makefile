@@ -13,7 +13,7 @@ APT_TEST := chromium
 
 demo: $(STAMP)
 	$(BIN)/sprayplan demo --out out/demo
-	@echo "report: out/demo/report.html"
+	@echo "open file://$(CURDIR)/out/demo/report.html in a browser"
 
 # The suite runs in test files spread over up to 4 processes (pytest-xdist), each with one
 # numerical thread: on 2 cores that took 7 min 17 s against 11 min 5 s in one process with

@@ -25,9 +25,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "ends (the seam passes of `sprayplan plan --seam-passes`, a touch-up): their lining "
                         "together")
     p.add_argument("--surface", type=Path, required=True,
-                   help="surface cloud or mesh (PLY/PCD/XYZ) in the robot's base frame, with normals or "
-                        "not; each point stands for its Voronoi share of the surface, from its neighbours in "
-                        "its tangent plane (a gap over 0.5 m stands for no area)")
+                   help="surface cloud or mesh (PLY/PCD/XYZ; a mesh's vertices) in the robot's base frame, "
+                        "with normals or not; each point stands for its Voronoi share of the surface, from a "
+                        "triangulation of the cloud a 1 m cube at a time (a gap over 0.5 m stands for no area)")
     p.add_argument("--out", type=Path, required=True, help="coverage.json to write (and <out>.ply beside it)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--bays", default=None, metavar="X0,X1,...", help="bay bounds along x [m]")
