@@ -592,6 +592,18 @@ def _widen_strips(sp: SprayPass, axis: np.ndarray, extra: list[float]) -> SprayP
                      sp.tilt_dir)
 
 
+def _slowed_extra_at(stretches: list[tuple[float, float, float]], s: float, margin: float) -> float:
+    """How much more a first-layer line at profile position ``s`` leaves its arch's strip [m].
+
+    The most of the slowed embed stretches (s_lo, s_hi, extra) along that arch whose s range,
+    widened by ``margin``, holds ``s``. Until the nineteenth session one slowed stretch widened
+    the strip along the whole side: on the dusty scene's seed-6 rock three short stretches by the
+    duct, at 0.16-0.20 m/s of 0.3, cut every first-layer line of the middle bay's duct-side wall by
+    0.14 m at both ends, and that wall read 86 mm of 100.
+    """
+    return max((x for lo, hi, x in stretches if lo - margin <= s <= hi + margin), default=0.0)
+
+
 def _embed_missed(s: float, missed: list[float] | None, spacing: float, s_range: tuple[float, float],
                   step: float) -> bool:
     """Whether most of a first-layer line's band lies where an embed pass missed.
@@ -837,8 +849,9 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
         failed_sides: set[tuple[bool, int]] = set()
         lost_s: dict[tuple[bool, int], list[float]] = {}
         # per such side and end, how much wider [m] the strip an embed pass slowed by the joint
-        # limits lays (it runs slower, so it lays more per metre of arch than the lines leave it)
-        slowed_extra: dict[tuple[bool, int], float] = {}
+        # limits lays (it runs slower, so it lays more per metre of arch than the lines leave it),
+        # and over which profile positions s: (s_lo, s_hi, extra) per slowed stretch
+        slowed_extra: dict[tuple[bool, int], list[tuple[float, float, float]]] = {}
         use = [p for p in passes if p.kind != "fallback"]
         fallback: dict | None = None  # full-length first-layer lines, made when an embed pass fails
         queue = list(use)
@@ -870,8 +883,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                 sp = SprayPass(f.area_id, "line", 0, P_f if forward else P_f[::-1].copy(),
                                N_f if forward else N_f[::-1].copy(), f.speed, f.s)
             if sp.kind == "line" and sp.layer == 0:
-                sp = _widen_strips(sp, surf.axis, [slowed_extra.get((sp.s <= surf.s_apex, e), 0.0)
-                                                   if e not in ends else 0.0 for e in (0, 1)])
+                sp = _widen_strips(sp, surf.axis, [0.0 if e in ends else _slowed_extra_at(
+                    slowed_extra.get((sp.s <= surf.s_apex, e), []), sp.s, 0.5 * line_pitch) for e in (0, 1)])
             side_of = None  # an embed pass's _embed_side, found when first needed
             best = None
             allowed = None  # the most a tilt within the allowed angle reaches, and its runs
@@ -958,10 +971,11 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     slowed.append({"kind": sp.kind, "requested": speed, "speed": round(seg.speed, 4)})
                     if sp.kind == "embed":
                         side_of = side_of or _embed_side(sp, surf, _ax)
-                        key = side_of[0]
                         extra = (1 - params.rebound) * params.flow_rate_m3_s * (1 / seg.speed - 1 / speed) \
                             / params.layer_thickness
-                        slowed_extra[key] = max(slowed_extra.get(key, 0.0), extra)
+                        s_run = side_of[1][s0:s1]
+                        slowed_extra.setdefault(side_of[0], []).append(
+                            (float(s_run.min()), float(s_run.max()), extra))
                 first_move = not segments
                 if state is None:  # start at rest at the first spray sample
                     home = seg.start_state()[0]

@@ -907,3 +907,21 @@ def test_a_pass_with_a_stretch_out_of_reach_keeps_both_runs_to_the_sample(boom, 
         for k in (0, len(Q) - 1):
             T = boom.T_base_frame(Q[k])
             assert np.linalg.norm(T[:3, 3] - O[s0 + k]) < 1e-5
+
+
+def test_a_slowed_embed_stretch_widens_the_strip_beside_it_only():
+    """An embed stretch the joint limits slow lays more along its arch, so the first-layer lines
+    beside it leave that arch more room, but only the lines whose part of the profile it covers
+    (within half a line pitch). Until the nineteenth session one slowed stretch widened the strip
+    along the whole side: on the dusty scene's seed-6 rock three short stretches by the duct cut
+    every first-layer line of the middle bay's duct-side wall by 0.14 m at both ends, and the bay
+    read 66.7 % within +-10 % before the touch-up (90.6 % since)."""
+    from planner.plan import _slowed_extra_at
+
+    stretches = [(5.6, 5.9, 0.10), (6.5, 6.9, 0.14)]
+    assert _slowed_extra_at(stretches, 2.0, 0.19) == 0.0  # the wall below: its lines keep their length
+    assert _slowed_extra_at(stretches, 5.7, 0.19) == pytest.approx(0.10)
+    assert _slowed_extra_at(stretches, 6.0, 0.19) == pytest.approx(0.10)  # within half a pitch of it
+    assert _slowed_extra_at(stretches, 6.2, 0.19) == 0.0  # between the two
+    assert _slowed_extra_at([(5.6, 6.6, 0.10), (6.5, 6.9, 0.14)], 6.55, 0.19) == pytest.approx(0.14)  # the most
+    assert _slowed_extra_at([], 6.0, 0.19) == 0.0
