@@ -909,13 +909,15 @@ def test_a_pass_with_a_stretch_out_of_reach_keeps_both_runs_to_the_sample(boom, 
             assert np.linalg.norm(T[:3, 3] - O[s0 + k]) < 1e-5
 
 
-def test_a_slowed_embed_stretch_widens_the_strip_beside_it_only():
+def test_a_slowed_embed_stretch_widens_the_strip_beside_it_only(boom, bay, planned, monkeypatch):
     """An embed stretch the joint limits slow lays more along its arch, so the first-layer lines
     beside it leave that arch more room, but only the lines whose part of the profile it covers
     (within half a line pitch). Until the nineteenth session one slowed stretch widened the strip
     along the whole side: on the dusty scene's seed-6 rock three short stretches by the duct cut
     every first-layer line of the middle bay's duct-side wall by 0.14 m at both ends, and the bay
-    read 66.7 % within +-10 % before the touch-up (90.6 % since)."""
+    read 66.7 % within +-10 % before the touch-up (90.6 % since). Here every embed pass is cut in
+    two at z 4 m and the upper stretch of the +y wall's runs at 0.6 of its speed."""
+    import planner.plan as plan_mod
     from planner.plan import _slowed_extra_at
 
     stretches = [(5.6, 5.9, 0.10), (6.5, 6.9, 0.14)]
@@ -925,3 +927,45 @@ def test_a_slowed_embed_stretch_widens_the_strip_beside_it_only():
     assert _slowed_extra_at(stretches, 6.2, 0.19) == 0.0  # between the two
     assert _slowed_extra_at([(5.6, 6.6, 0.10), (6.5, 6.9, 0.14)], 6.55, 0.19) == pytest.approx(0.14)  # the most
     assert _slowed_extra_at([], 6.0, 0.19) == 0.0
+
+    real_runs, real_segment = plan_mod._keep_off_runs, plan_mod.pass_segment
+    split_z = 4.0
+
+    def runs_cut(sol, *a, **kw):
+        out = []
+        for s0, s1, Q in real_runs(sol, *a, **kw):
+            if s1 - s0 > 150:  # an embed pass along the profile (lines are about 50 samples)
+                m = (s0 + s1) // 2
+                out += [(s0, m, Q[: m - s0]), (m, s1, Q[m - s0:])]
+            else:
+                out.append((s0, s1, Q))
+        return out
+
+    def slow_upper(surface, Q, speed, *a, **kw):
+        upper = kw.get("kind", a[2] if len(a) > 2 else None) == "embed" and surface[:, 1].mean() > 0 \
+            and surface[:, 2].mean() > split_z
+        return real_segment(surface, Q, 0.6 * speed if upper else speed, *a, **kw)
+
+    monkeypatch.setattr(plan_mod, "_keep_off_runs", runs_cut)
+    monkeypatch.setattr(plan_mod, "pass_segment", slow_upper)
+    cut = plan_areas([bay], boom, SprayParams())
+    assert any(s["kind"] == "embed" for s in cut.bays[0].slowed)
+
+    def first_layer_lines(plan):
+        out = []
+        for seg in plan.segments:
+            if isinstance(seg, PassSegment) and seg.kind == "line" and seg.layer == 0:
+                T = np.array([boom.T_base_frame(q) for q in seg.waypoints])
+                aim = T[:, :3, 3] + SprayParams().standoff * T[:, :3, 2]
+                if aim[:, 1].mean() > 3.0:  # the +y wall
+                    out.append((float(aim[:, 2].mean()), float(np.ptp(aim[:, 0]))))
+        return sorted(out)
+
+    before, after = first_layer_lines(planned), first_layer_lines(cut)
+    assert len(before) == len(after) > 6
+    low = [(b, a) for b, a in zip(before, after, strict=True) if b[0] < 2.5]
+    shorter = [(b, a) for b, a in zip(before, after, strict=True) if a[1] < b[1] - 0.05]
+    assert low and len(shorter) >= 3
+    # below the slowed stretch the lines keep their length; beside it they leave its arch more
+    assert all(a[1] == pytest.approx(b[1], abs=0.02) for b, a in low), low
+    assert all(b[0] > split_z for b, _ in shorter), shorter
