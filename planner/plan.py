@@ -40,6 +40,10 @@ __all__ = ["BayReport", "PlanResult", "area_from_surface", "plan_areas"]
 _EMBED_LEAN = 0.3
 
 
+# a bay whose fitted profile differs from the job's median by more than this is reported
+PROFILE_TOL = 0.05
+
+
 @dataclass(frozen=True)
 class BayReport:
     """What was planned for one bay.
@@ -77,6 +81,7 @@ class BayReport:
         detours, detour_s: the moves into this bay's passes that went round the keep-off cloud
             (or a joint limit) through rest poses instead of straight (``_detour``), and their
             time [s], part of ``time_s`` less ``spray_time_s``.
+        profile_length_m: the fitted profile's length, foot to foot [m] (``PlanResult.profile_outliers``).
 
     """
 
@@ -100,6 +105,7 @@ class BayReport:
     out_of_tolerance: tuple = ()
     detours: int = 0
     detour_s: float = 0.0
+    profile_length_m: float = 0.0
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -123,6 +129,26 @@ class PlanResult:
     def efficiency(self) -> float:
         """Sum of lower bounds over the total trajectory time."""
         return sum(b.lower_bound_s for b in self.bays) / max(self.total_time_s, 1e-9)
+
+    def profile_outliers(self, tol: float = PROFILE_TOL) -> list[dict]:
+        """Bays whose profile is more than ``tol`` longer or shorter than the job's median.
+
+        The bays of one job share a cross-section, so their fitted profiles agree to a percent
+        or two (the five demo scenes: within 1.5 %; on other seeds of them up to 2.8 %). One that
+        does not was most likely fitted to
+        something that is not the lining, or to part of it: on the dusty scene with seed 6
+        perception let a ventilation duct's face into the middle bay, whose profile read 23.24 m
+        against 21.42 and 21.48 beside it, and the plan sprayed 8 % more than its rock needed.
+        Needs three bays or more; each entry: ``area_id``, ``profile_length_m``, ``median_m``,
+        ``ratio``.
+        """
+        lengths = [b.profile_length_m for b in self.bays if b.profile_length_m > 0]
+        if len(lengths) < 3:
+            return []
+        med = float(np.median(lengths))
+        return [{"area_id": b.area_id, "profile_length_m": b.profile_length_m, "median_m": round(med, 3),
+                 "ratio": round(b.profile_length_m / med, 4)}
+                for b in self.bays if b.profile_length_m > 0 and abs(b.profile_length_m / med - 1) > tol]
 
 
 def _arch_coordinates(area: SprayArea, surf: ProfileSurface) -> tuple[float, float]:
@@ -1093,7 +1119,8 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                                  n_pass, tuple(unreachable), round(lost, 4), round(math.degrees(max_tilt), 2),
                                  tuple(slowed), tuple(dict.fromkeys(limit_skips)), suggestion, tuple(leaned),
                                  unseen_m2, unseen_z, shift, detours=len(detours),
-                                 detour_s=round(sum(detours), 3)))
+                                 detour_s=round(sum(detours), 3),
+                                 profile_length_m=round(float(surf.s_range[1] - surf.s_range[0]), 3)))
     if not any(isinstance(s, PassSegment) for s in segments):
         raise SprayplanError("nothing of the spray areas is reachable: " +
                              "; ".join(r.suggestion for r in reports if r.suggestion))

@@ -429,7 +429,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         "rig_move": rig_move,
         "perception": perception_stats,
         "plan": {"total_time_s": plan.total_time_s, "efficiency": round(plan.efficiency, 4),
-                 "bays": [b.as_dict() for b in plan.bays]},
+                 "bays": [b.as_dict() for b in plan.bays], "profile_outliers": plan.profile_outliers()},
         "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst,
                    "spray_samples": rep.spray_samples,
                    "against": "the simulated rock surface (truth), not the perceived one",

@@ -113,6 +113,19 @@ def _rig_move_line(move: dict | None) -> str:
             f"{html.escape(str(move.get('why_not', '')))} ({', '.join(f'{v:.2f}' for v in lost)} m2 unreachable).</p>")
 
 
+def _profile_outliers(outliers: list[dict]) -> str:
+    """A warning per bay whose fitted profile is off the job's median (``PlanResult.profile_outliers``)."""
+    if not outliers:
+        return ""
+    items = "".join(f"<li>bay {o['area_id']}: its profile is {o['profile_length_m']:.2f} m, "
+                    f"{100 * (o['ratio'] - 1):+.0f} % against the job's median {o['median_m']:.2f} m</li>"
+                    for o in outliers)
+    return ("<p class='bad'><b>Check before spraying:</b> the bays of one job share a cross-section, "
+            "but these profiles differ from the others'. The scan may have taken an object (a duct, a "
+            "machine) for rock there, or missed part of the bay; the plan sprays what was fitted.</p>"
+            f"<ul>{items}</ul>")
+
+
 def _table(rows: list[list], head: list[str], left: tuple[int, ...] = ()) -> str:
     """An HTML table of ``rows`` (escaped); the columns ``left`` (text) are aligned left."""
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
@@ -404,7 +417,8 @@ def build_report(run_dir: str | Path) -> str:
     parts.append("<h2>Reachability</h2>" + _rig_move_line(metrics.get("rig_move"))
                  + _table(rrows, ["bay", "unreachable m2", "passes cut", "max lean deg",
                                   "leaned beyond the angle limit", "planned on no scan data m2",
-                                  "spray off out of tolerance", "suggestion"]))
+                                  "spray off out of tolerance", "suggestion"])
+                 + _profile_outliers(plan.get("profile_outliers") or []))
     rescan = metrics.get("perception", {}).get("rescan")
     if rescan:
         srows = [[v["area_id"], f"{v['area_m2']:.2f}", ", ".join(f"{c:.2f}" for c in v["centre"]),

@@ -306,6 +306,31 @@ def test_report_shows_the_detours_and_the_leans_down_the_wall(run_dir, tmp_path)
     assert "(1 down the wall)" in page
 
 
+def test_report_warns_of_a_bay_whose_profile_is_off_the_others(run_dir, tmp_path):
+    """`sprayplan report DIR` on a run whose plan found one bay's profile 8 % longer than the
+    others' (the dusty scene with seed 6: a duct's face taken for rock): the page says to check it.
+    The default demo's bays agree (none listed), and a run from before the field has none either."""
+    m = json.loads((run_dir / "metrics.json").read_text())
+    assert m["plan"]["profile_outliers"] == []
+    lengths = [b["profile_length_m"] for b in m["plan"]["bays"]]
+    assert len(lengths) == 3 and max(lengths) / min(lengths) < 1.01
+
+    def edit(m):
+        m["plan"]["profile_outliers"] = [{"area_id": 1, "profile_length_m": 23.24, "median_m": 21.48,
+                                          "ratio": 1.0819}]
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    page = _report_after(run_dir, tmp_path / "a", edit)
+    assert "Check before spraying" in page
+    assert "bay 1: its profile is 23.24 m, +8 % against the job's median 21.48 m" in page
+
+    def older(m):
+        del m["plan"]["profile_outliers"]
+
+    assert "Check before spraying" not in _report_after(run_dir, tmp_path / "b", older)
+
+
 def test_report_shows_the_rock_the_thickness_check_could_not_read(run_dir, tmp_path):
     """`sprayplan report DIR` on a run whose second scan left rock unmeasured (the dusty scene: 0.36
     m^2 behind its duct, z 6.0-6.5 m): the page says where, for a check by hand."""

@@ -969,3 +969,23 @@ def test_a_slowed_embed_stretch_widens_the_strip_beside_it_only(boom, bay, plann
     # below the slowed stretch the lines keep their length; beside it they leave its arch more
     assert all(a[1] == pytest.approx(b[1], abs=0.02) for b, a in low), low
     assert all(b[0] > split_z for b, _ in shorter), shorter
+
+
+def test_a_bay_whose_profile_is_off_the_jobs_median_is_reported(planned):
+    """The bays of one job share a cross-section: one whose fitted profile is more than 5 % off
+    the job's median (dusty seed 6: a duct's face in the middle bay's points, 23.24 m against
+    21.42-21.48) is listed, for a check before spraying. Fewer than three bays: nothing to compare."""
+    import dataclasses
+
+    from planner.plan import PlanResult
+
+    b = planned.bays[0]
+    assert 21.0 < b.profile_length_m < 21.7  # the synthetic bay's design line, 21.14 m, plus its rock
+    bays = tuple(dataclasses.replace(b, area_id=k, profile_length_m=v)
+                 for k, v in enumerate([21.48, 23.24, 21.42, 21.45]))
+    job = PlanResult(planned.trajectory, bays)
+    assert job.profile_outliers() == [{"area_id": 1, "profile_length_m": 23.24, "median_m": 21.465,
+                                       "ratio": pytest.approx(1.0827, abs=1e-4)}]
+    assert PlanResult(planned.trajectory, bays[:2]).profile_outliers() == []
+    assert job.profile_outliers(tol=0.1) == []
+

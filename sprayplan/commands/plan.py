@@ -203,6 +203,7 @@ def run(args: argparse.Namespace) -> int:
         write_json_atomic(args.seam_passes, seam_traj.to_json(), compact=True)
     report = {"plan_time_s": round(t_plan, 3), "total_time_s": result.total_time_s,
               "efficiency": round(result.efficiency, 4), "bays": [b.as_dict() for b in result.bays],
+              "profile_outliers": result.profile_outliers(),
               "rescan_views": views,
               "verify": {"ok": rep.ok, "violations": rep.violations, "worst": rep.worst},
               "spray": params.as_dict()}
@@ -233,6 +234,11 @@ def run(args: argparse.Namespace) -> int:
             z0, z1 = b.unobserved_z
             print(f"      bay {b.area_id}: {b.unobserved_m2:.2f} m2 at z {z0:.1f}-{z1:.1f} m planned on no scan data "
                   "(the surface bridged there): scan it from another pose to check")
+    for o in report["profile_outliers"]:
+        off = 100 * (o["ratio"] - 1)
+        print(f"      bay {o['area_id']}: its profile is {o['profile_length_m']:.2f} m, {off:+.0f} % against the "
+              f"job's median {o['median_m']:.2f} m: check its points (an object taken for rock, or part of the bay "
+              "missing) before spraying")
     for v in views:
         c = ", ".join(f"{x:.2f}" for x in v["centre"])
         where = (f"joints [{', '.join(f'{q:.3f}' for q in v['joints'])}] aim the tool 3 m or nearer off it"
