@@ -135,12 +135,11 @@ class PlanResult:
 
         The bays of one job share a cross-section, so their fitted profiles agree to a percent
         or two (the five demo scenes: within 1.5 %; on other seeds of them up to 2.8 %). One that
-        does not was most likely fitted to
-        something that is not the lining, or to part of it: on the dusty scene with seed 6
-        perception let a ventilation duct's face into the middle bay, whose profile read 23.24 m
-        against 21.42 and 21.48 beside it, and the plan sprayed 8 % more than its rock needed.
-        Needs three bays or more; each entry: ``area_id``, ``profile_length_m``, ``median_m``,
-        ``ratio``.
+        does not was most likely fitted to something that is not the lining, or to part of it: on
+        the dusty scene with seed 6 perception let a ventilation duct's face into the middle bay,
+        whose profile read 23.24 m against 21.42 and 21.48 beside it, so its area read 8 % over
+        its rock's and the plan sprayed 940 s into it for a bound of 857 s. Needs three bays or
+        more; each entry: ``area_id``, ``profile_length_m``, ``median_m``, ``ratio``.
         """
         lengths = [b.profile_length_m for b in self.bays if b.profile_length_m > 0]
         if len(lengths) < 3:
