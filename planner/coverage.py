@@ -183,12 +183,16 @@ def point_areas(points: np.ndarray, normals: np.ndarray, k: int = 20, max_edge: 
                 alone[core[facing]] = True
         else:
             alone[core] = True
-        done += counts[c]
+        done += counts[c] - int(alone[order[starts[c]:starts[c + 1]]].sum())  # those alone come last
         if on_progress:
             on_progress(done, len(P))
     idx_alone = np.flatnonzero(alone)
-    if len(idx_alone):
-        out[idx_alone] = _point_areas_alone(P, n, tree, idx_alone, k, max_edge)
+    for a in range(0, len(idx_alone), 2000):
+        part = idx_alone[a:a + 2000]
+        out[part] = _point_areas_alone(P, n, tree, part, k, max_edge)
+        done += len(part)
+        if on_progress:
+            on_progress(done, len(P))
     return out
 
 
@@ -224,26 +228,28 @@ def _cube_parts(P: np.ndarray, n: np.ndarray, tree: cKDTree, core: np.ndarray, m
         # seen in the corner's own tangent plane; edges judged in 3-D
         Qt = Qv - np.einsum("ij,ij->i", Qv, n[p])[:, None] * n[p]
         Rt = Rv - np.einsum("ij,ij->i", Rv, n[p])[:, None] * n[p]
-        long_edge = np.maximum.reduce([np.einsum("ij,ij->i", Qv, Qv), np.einsum("ij,ij->i", Rv, Rv),
-                                       np.einsum("ij,ij->i", Rv - Qv, Rv - Qv)]) > max_edge ** 2
-        np.add.at(out, p, np.where(long_edge, 0.0, _mixed_parts(Qt, Rt, max_edge)))
+        np.add.at(out, p, _mixed_parts(Qt, Rt, max_edge, edges=(Qv, Rv)))
     is_core[core] = False
     return True
 
 
-def _mixed_parts(Q: np.ndarray, R: np.ndarray, max_edge: float) -> np.ndarray:
+def _mixed_parts(Q: np.ndarray, R: np.ndarray, max_edge: float,
+                 edges: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """A corner's mixed-area part of each triangle (0, Q, R) [m^2].
 
     Q and R are the triangle's two other corners relative to it (rows, any dimension); a
-    triangle with an edge over ``max_edge`` gives nothing.
+    triangle with an edge over ``max_edge`` gives nothing, its edges judged on ``edges`` (the
+    corners before projection) where given, else on Q and R.
     """
     qq, rr, qr = np.einsum("ij,ij->i", Q, Q), np.einsum("ij,ij->i", R, R), np.einsum("ij,ij->i", Q, R)
+    Qe, Re = edges if edges is not None else (Q, R)
+    long_edge = np.maximum.reduce([np.einsum("ij,ij->i", Qe, Qe), np.einsum("ij,ij->i", Re, Re),
+                                   np.einsum("ij,ij->i", Re - Qe, Re - Qe)]) > max_edge ** 2
     area = 0.5 * np.sqrt(np.maximum(qq * rr - qr ** 2, 0.0))
     dot_q, dot_r = qq - qr, rr - qr  # the angles at Q and at R: (0 - Q) . (R - Q), (0 - R) . (Q - R)
     with np.errstate(divide="ignore", invalid="ignore"):
         vor = (rr * dot_q + qq * dot_r) / (8 * 2 * area)  # cot = dot / (2 area)
     part = np.where(qr < 0, area / 2, np.where((dot_q < 0) | (dot_r < 0), area / 4, vor))
-    long_edge = np.maximum.reduce([qq, rr, qq + rr - 2 * qr]) > max_edge ** 2
     return np.where(long_edge | (area <= 1e-15), 0.0, part)
 
 
