@@ -540,6 +540,55 @@ def test_an_arch_placed_beyond_the_images_by_too_few_captures_is_dropped():
     assert _confirmed_ends(seen, [False] * 6) == [True] * 6
 
 
+def _wall(angles_deg, r: float = 4.5, step: float = 0.03):
+    """Points and inward normals of a cylinder wall about the x axis, x 0..1 m, at these angles."""
+    a = np.radians(np.asarray(angles_deg, float))
+    x = np.arange(0.0, 1.0 + 1e-9, step)
+    A, X = np.meshgrid(a, x, indexing="ij")
+    P = np.c_[X.ravel(), r * np.cos(A).ravel(), r * np.sin(A).ravel()]
+    return P, -np.c_[np.zeros(len(P)), np.cos(A).ravel(), np.sin(A).ravel()]
+
+
+def test_a_body_one_capture_kept_as_rock_is_left_out_of_the_merged_bay():
+    """Dusty seeds 4, 7, 8: a view that sees the duct and little rock keeps the duct as its bay
+    (there it is a large cluster); merged with the captures that saw the rock, it is a small one."""
+    from types import SimpleNamespace
+
+    from perception.fusion.merge import merge_reselected
+    from perception.fusion.pipeline import BayObservation
+
+    step = np.degrees(0.03 / 4.5)
+    # the rock, cut in two by a 10 deg shadow (0.8 m: two clusters, both kept)
+    rock_P, rock_N = _wall(np.r_[np.arange(30, 85, step), np.arange(95, 150, step)])
+    # a duct of 0.4 m radius hanging 0.6 m clear of the rock at 120 deg, a sixth of it seen
+    c = 3.5 * np.array([0.0, np.cos(np.radians(120)), np.sin(np.radians(120))])
+    duct_P, duct_N = _wall(np.arange(270, 330, 2.0), r=0.4)  # the side that faces the tunnel's axis
+    duct_P, duct_N = duct_P + c, -duct_N
+    assert np.min(np.linalg.norm(duct_P[:, None, :] - rock_P[None, ::50, :], axis=2)) > 0.3
+
+    def bay(P, N):
+        return BayObservation(0, 1, P, N, np.arange(len(P)), len(P), 0.9)
+
+    near = np.abs(np.degrees(np.arctan2(rock_P[:, 2], rock_P[:, 1])) - 120) < 12
+    sweep = SimpleNamespace(frame="base_link", bays=[bay(rock_P, rock_N)])
+    look = SimpleNamespace(frame="base_link", bays=[bay(np.r_[rock_P[near], duct_P], np.r_[rock_N[near], duct_N])])
+    planes = np.array([[1.0, 0, 0, 0.0], [1.0, 0, 0, -1.0]])
+
+    def split(area):
+        d_duct = np.linalg.norm(area.points[:, 1:] - c[1:], axis=1)
+        return int(np.sum(d_duct < 0.45)), int(np.sum(np.abs(np.linalg.norm(area.points[:, 1:], axis=1) - 4.5) < 0.02))
+
+    (merged,), _ = merge_reselected([sweep, look], planes)
+    (unclustered,), _ = merge_reselected([sweep, look], planes, min_cluster_share=0.0)
+    (alone,), _ = merge_reselected([sweep], planes)
+    duct_in, rock_in = split(merged)
+    print("duct / rock voxels: merged", (duct_in, rock_in), "unclustered", split(unclustered),
+          "sweep alone", split(alone))
+    assert split(unclustered)[0] > 100  # without the clustering the duct is in the bay
+    assert duct_in == 0, duct_in
+    assert rock_in == split(alone)[1] == split(unclustered)[1]  # every rock voxel, both halves
+
+
 def test_rough_rock_makes_no_arch_beyond_the_real_ones(boom):
     """The circular scene's rough rock stands out one spacing before its first arch in two of its
     ten captures, and its far end in two more: those arches (placed beyond the images, confirmed

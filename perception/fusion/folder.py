@@ -117,7 +117,7 @@ def perceive_folder(folder: str | Path, robot, detector=None,
                     "bay_points": [len(b.raw_index) for b in res.bays],
                     "reason": res.reason, "notes": res.notes, "times_s": res.times})
     t = time.perf_counter()
-    areas, reason = merge_captures(results, voxel=cfg.voxel)
+    areas, reason = merge_captures(results, voxel=cfg.voxel, d_th=cfg.d_th, min_cluster_share=cfg.min_cluster_share)
     stages: dict[str, float] = {"load": load_s}
     for r in results:
         for k, v in r.times.items():

@@ -24,7 +24,8 @@ it) is left out of the pooled normal and counts as not placed (``_hits_off``). `
 builds the areas again from ``reselect_capture``'s selections between the merged planes.
 Arches are numbered along the normal (oriented toward +x of the frame), and bay k lies
 between arch groups k and k + 1: its points are those of every observation of that bay,
-voxel-averaged.
+voxel-averaged, and clustered again as each capture's were (``_areas``: a body one view kept as
+rock is a small cluster beside the rock the others saw).
 
 Measured on the simulated scenes (shipped detector), the merged planes' largest distance from
 the true arch over its whole design line: frontal seeds 11-16 0.2-1.1 cm, inclined seeds 11-16
@@ -41,7 +42,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from perception.area import SprayArea
-from perception.fusion.pipeline import CaptureResult, FusionConfig, reselect_capture
+from perception.fusion.pipeline import CaptureResult, FusionConfig, main_clusters, reselect_capture
 from perception.fusion.voxel import plane_normals, voxel_merge
 
 __all__ = ["merge_captures", "merge_reselected", "merged_planes", "select_between_merged"]
@@ -71,9 +72,14 @@ SUSPECT_WEIGHT = 1e-3  # its planes count only where nothing else sees the arch
 AREA_NORMAL_RADIUS = 0.45
 
 
-def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
-                   voxel: float = 0.05) -> tuple[list[SprayArea], str | None]:
-    """(areas ordered by bay id, reason when there are none)."""
+def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, voxel: float = 0.05,
+                   d_th: float | None = None, min_cluster_share: float | None = None
+                   ) -> tuple[list[SprayArea], str | None]:
+    """(areas ordered by bay id, reason when there are none).
+
+    d_th, min_cluster_share: the seed's clustering run again on each merged bay (``_areas``;
+    default ``FusionConfig``'s).
+    """
     obs = [(r, j, p) for r, res in enumerate(results) for j, p in enumerate(res.planes) if p is not None
            and (p.hits is not None or any(j in (b.left, b.right) for b in res.bays))]
     if not obs:
@@ -140,7 +146,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3,
             if gl is None or gr is None or abs(gr - gl) != 1:
                 continue
             bays.setdefault(min(gl, gr), []).append(b)
-    areas = _areas(bays, planes, frame, voxel)
+    areas = _areas(bays, planes, frame, voxel, d_th=d_th, min_cluster_share=min_cluster_share)
     reason = None if areas else "arch planes found, but no bay between two adjacent ones"
     return areas, reason
 
@@ -160,22 +166,26 @@ def select_between_merged(results: Sequence[CaptureResult], scans: Sequence[tupl
     if progress is not None:
         pairs = progress(pairs, len(pairs), "between merged planes")
     again = [reselect_capture(P, r, planes, calib, T_frame_lidar=T, config=config) for (P, T), r in pairs]
-    voxel = (config or FusionConfig()).voxel
-    return again, merge_reselected(again, planes, voxel=voxel)[0]
+    cfg = config or FusionConfig()
+    return again, merge_reselected(again, planes, voxel=cfg.voxel, d_th=cfg.d_th,
+                                   min_cluster_share=cfg.min_cluster_share)[0]
 
 
-def merge_reselected(results: Sequence[CaptureResult], planes: np.ndarray, voxel: float = 0.05
+def merge_reselected(results: Sequence[CaptureResult], planes: np.ndarray, voxel: float = 0.05,
+                     d_th: float | None = None, min_cluster_share: float | None = None
                      ) -> tuple[list[SprayArea], str | None]:
     """Areas from captures whose bays were selected again between the merged ``planes`` (K, 4).
 
     ``results`` are ``reselect_capture``'s: bay k of each lies between planes k and k + 1.
+    d_th, min_cluster_share: as ``merge_captures``'.
     """
     bays: dict[int, list] = {}
     for res in results:
         for b in res.bays:
             bays.setdefault(b.left, []).append(b)
     frame = results[0].frame if results else "base_link"
-    areas = _areas(bays, [np.asarray(p, dtype=float) for p in planes], frame, voxel)
+    areas = _areas(bays, [np.asarray(p, dtype=float) for p in planes], frame, voxel, d_th=d_th,
+                   min_cluster_share=min_cluster_share)
     return areas, None if areas else "no capture's scan shows a bay between the merged arch planes"
 
 
@@ -191,20 +201,32 @@ def merged_planes(areas: Sequence[SprayArea]) -> np.ndarray:
 
 
 def _areas(bays: dict[int, list], planes: list, frame: str, voxel: float,
-           normal_radius: float | None = None) -> list[SprayArea]:
+           normal_radius: float | None = None, d_th: float | None = None,
+           min_cluster_share: float | None = None) -> list[SprayArea]:
     """One area per bay k: its observations' points voxel-averaged, between planes k and k + 1.
+
+    The seed's clustering (``d_th``, ``min_cluster_share``: ``FusionConfig``'s by default) runs
+    again on the merged points: a body standing clear of the rock that one capture kept as its
+    bay's (the rock behind it hidden there, so its cluster was large among what that capture
+    saw) is a small cluster beside the rock every capture saw. On the dusty scene's seeds 4, 7
+    and 8 the ventilation duct came into a bay so (107-522 points, each cluster all duct), and
+    the planner's profile followed it (seed 7: 26.8 m against 21.7); the rock's own clusters
+    (a bay cut in two by the duct's shadow) held 33-100 % of the largest.
 
     Normals: each point's plane over every bay's points within ``normal_radius`` [m]
     (``plane_normals``; default ``AREA_NORMAL_RADIUS``; 0: the voxels' mean normals of the
     captures).
     """
     normal_radius = AREA_NORMAL_RADIUS if normal_radius is None else normal_radius
+    d_th = FusionConfig.d_th if d_th is None else d_th
+    share = FusionConfig.min_cluster_share if min_cluster_share is None else min_cluster_share
     merged = {}
     for k in sorted(bays):
         P = np.concatenate([b.points for b in bays[k]])
         N = np.concatenate([b.normals for b in bays[k]])
         P, N = voxel_merge(P, N, voxel)
         ok = np.linalg.norm(N, axis=1) > 0.5  # normals that contradict each other: not one surface
+        ok &= main_clusters(P, d_th, share)[0]
         merged[k] = (P[ok], N[ok])
     if normal_radius and merged:
         # every bay's normals again from all the bays' points (a bay's plane at its edge takes

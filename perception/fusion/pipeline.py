@@ -197,6 +197,21 @@ def _voxels(P: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray, np.ndar
     return inv, cent, counts
 
 
+def main_clusters(P: np.ndarray, d_th: float, min_share: float) -> tuple[np.ndarray, int]:
+    """Which of the points (N, 3) lie in the seed's clusters (``d_th``) of at least ``min_share`` of the largest.
+
+    Returns the mask and the largest cluster's size. Clustered as the centroids of d_th / 3
+    voxels (each weighted by its points): the seed's clusters up to a third of d_th at the ends
+    of a gap, with a tenth of the neighbour pairs of the points themselves.
+    """
+    if len(P) == 0:
+        return np.zeros(0, bool), 0
+    inv_c, cent_c, counts_c = _voxels(P, d_th / 3)
+    labels = euclidean_clusters(cent_c, d_th)
+    sizes = np.bincount(labels, weights=counts_c)
+    return (sizes[labels] >= min_share * sizes.max())[inv_c], int(sizes.max())
+
+
 def _estimate_normals(points: np.ndarray, k: int, towards: np.ndarray,
                       coarse: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
     """PCA normals, and each point's step out of its neighbours' surface.
@@ -503,14 +518,9 @@ def _cluster(pts: np.ndarray, raw: np.ndarray, cfg: FusionConfig):
     if len(raw) < cfg.min_bay_points:
         return f"{len(raw)} points, too few"
     P = pts[raw]
-    # clustered as centroids of d_th / 3 voxels: the seed's clusters up to a third of d_th
-    # at the ends of a gap, with a tenth of the neighbour pairs of the raw points
-    inv_c, cent_c, counts_c = _voxels(P, cfg.d_th / 3)
-    labels = euclidean_clusters(cent_c, cfg.d_th)
-    sizes = np.bincount(labels, weights=counts_c)
-    m = (sizes[labels] >= cfg.min_cluster_share * sizes.max())[inv_c]
+    m, largest = main_clusters(P, cfg.d_th, cfg.min_cluster_share)
     if m.sum() < cfg.min_bay_points:
-        return f"largest cluster {int(sizes.max())} points, too few"
+        return f"largest cluster {largest} points, too few"
     inv, cent, _ = _voxels(P[m], cfg.voxel)
     if len(cent) < 3:
         return "fewer than 3 voxels"
