@@ -527,6 +527,23 @@ def test_an_end_arch_off_the_regular_spacing_on_rock_depth_only_is_dropped():
     assert _regular_ends(np.array([9.0, 10.0, 11.4]), [True, False, True]) == [True] * 3  # two gaps: no median
 
 
+def test_an_inner_arch_that_cuts_a_regular_gap_on_rock_depth_only_is_dropped():
+    """Dusty seed 7: one capture's box at 9.40 m, between arches at 9.02 and 9.99 that five
+    captures placed by their hits, took the first bay's place; it goes, and an arch at the
+    spacing, or one the scan placed, stays."""
+    from perception.fusion.merge import _regular_inside
+
+    offs = np.array([7.94, 9.02, 9.40, 9.99, 10.98, 11.95])
+    weak = [True, False, True, False, False, True]
+    assert _regular_inside(offs, weak) == [True, True, False, True, True, True]
+    assert _regular_inside(offs, [True, False, False, False, False, True]) == [True] * 6  # placed by the scan
+    assert _regular_inside(offs, [True, True, True, False, False, True]) == [True] * 6  # a weak neighbour
+    regular = np.array([8.0, 9.0, 10.0, 11.0, 12.0])
+    assert _regular_inside(regular, [False, False, True, False, False]) == [True] * 5  # at the spacing
+    # between arches two spacings apart (one missed): not one gap cut in two, kept
+    assert _regular_inside(np.array([8.0, 9.0, 10.4, 11.0, 12.0]), [False, False, True, False, False]) == [True] * 5
+
+
 def test_an_arch_placed_beyond_the_images_by_too_few_captures_is_dropped():
     from perception.fusion.merge import _confirmed_ends
 

@@ -16,7 +16,8 @@ off the arch plane (``_oblique_shift``: oblique views read short toward the sens
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
 capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``); an end
 arch off the regular spacing by more than a quarter, whose every plane took its depth from
-the rock, is dropped with its bay (``_regular_ends``), and so is an end arch every capture
+the rock, is dropped with its bay (``_regular_ends``), as is such an inner arch that cuts one
+regular gap in two (``_regular_inside``), and so is an end arch every capture
 placed beyond its image's arches (``ArchPlane.beyond``) when fewer than half the captures that
 saw its neighbour placed it (``_confirmed_ends``: rough rock standing out one spacing beyond).
 A capture whose hits of an arch lie over ``HITS_AGREE`` off the others' (three or more placed
@@ -134,8 +135,15 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, vox
     weak = [not any(p.from_arch for _, p in m) for m in members]
     beyond = [all(p.beyond for _, p in m) for m in members]
     seen_by = [{r for r, _ in m} for m in members]
-    keep_g = [a and b for a, b in zip(_regular_ends(offsets, weak), _confirmed_ends(seen_by, beyond), strict=True)]
-    # the arches kept, numbered again from the first (only end arches are ever dropped)
+    inner = [i for i, ok in enumerate(_regular_inside(offsets, weak)) if ok]
+    ends_ok = [a and b for a, b in zip(_regular_ends(offsets[inner], [weak[i] for i in inner]),
+                                       _confirmed_ends([seen_by[i] for i in inner], [beyond[i] for i in inner]),
+                                       strict=True)]
+    keep_g = [False] * len(offsets)
+    for i, ok in zip(inner, ends_ok, strict=True):
+        keep_g[i] = ok
+    # the arches kept, numbered again from the first; a capture's bay across a dropped inner arch
+    # is then one between adjacent arches again
     renum = np.cumsum(keep_g) - 1
     planes = [np.r_[n_mean, -t] for t, kept in zip(offsets, keep_g, strict=True) if kept]
     where = {(r, j): int(renum[group[k]]) for k, (r, j, _) in enumerate(obs) if keep_g[group[k]]}
@@ -477,6 +485,29 @@ def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:
             if abs(out[nxt] - t) < NEXT_TOL:
                 out[nxt] = t
     return out
+
+
+def _regular_inside(offsets: np.ndarray, weak: list[bool]) -> list[bool]:
+    """Which arch groups to keep: not an inner arch that splits one regular gap on weak evidence.
+
+    An arch between two the scan placed (``weak`` False for both), whose every observation took
+    its depth from the rock (``weak``: an image's box, from a capture whose scan was not
+    trusted), and which cuts what would be one regular gap (within ``MAX_END_GAP_DEV`` of the
+    median gap of the arches without it) into two that are not, is dropped; the captures' bays
+    across it are then bays between adjacent arches again. Measured: the dusty scene's seed 7,
+    one capture's box at 9.40 m between arches at 9.02 and 9.99 m that five captures placed by
+    their hits; the merge had kept only that capture's bay, 0.6 m of the 1 m bay.
+    """
+    keep = [True] * len(offsets)
+    for i in range(1, len(offsets) - 1):
+        if not weak[i] or weak[i - 1] or weak[i + 1]:
+            continue
+        rest = np.delete(offsets, i)
+        med = float(np.median(np.diff(rest)))
+        g1, g2 = offsets[i] - offsets[i - 1], offsets[i + 1] - offsets[i]
+        if abs(g1 + g2 - med) <= MAX_END_GAP_DEV * med and min(abs(g1 - med), abs(g2 - med)) > MAX_END_GAP_DEV * med:
+            keep[i] = False
+    return keep
 
 
 def _regular_ends(offsets: np.ndarray, weak: list[bool]) -> list[bool]:
