@@ -206,12 +206,45 @@ def test_shipped_model_matches_its_card_and_its_map():
     tunnel = LongTunnel()
     P, I = tunnel.build_map()  # the simulator must still make the map the model was trained on
     rmap = RelocMap(P, I)
-    assert meta["map_sha256"] == rmap.sha256
-    assert find_model(rmap) == onnx and find_model(RelocMap(P[1:])) is None
+    # bit for bit on the machine that trained it; elsewhere the ray caster's last bits move a few
+    # hundred of its voxels' points, and the card's sample recognises it
+    assert meta["map_sha256"] == rmap.sha256 or rmap.matches(meta["map_sample"])
+    assert find_model(rmap) == onnx
+    assert find_model(RelocMap(P + np.array([1.0, 0.0, 0.0], np.float32))) is None  # another map
     reg = PoseRegressor(onnx)
     truth = drive_poses(tunnel.config, 1, seed=901)[0]
     pose = reg.predict(tunnel.scan_at(truth, seed=901).points)
     assert pose.shape == (4,) and 0 <= pose[0] <= tunnel.config.length and abs(pose[3]) < 0.5
+
+
+def test_a_map_built_again_with_noise_matches_its_card_and_another_layout_does_not():
+    """The shipped model's map, built on another machine, differs in its float32 bits (the ray
+    caster): 1e-6 m of noise on its scans changes 330 of its 474930 points and its sha256. The card's
+    sample still finds it; the map one metre along, or without three of its four niches, does not."""
+    from dataclasses import replace
+
+
+    tunnel = LongTunnel()
+    P, _ = tunnel.build_map()
+    card = RelocMap(P).sample()
+    assert card["points"] == len(P) and len(card["sample"]) == 2000
+    cast = tunnel.scan_at
+    rng = np.random.default_rng(1)
+
+    def noisy(pose, seed):
+        sc = cast(pose, seed)
+        return type("Scan", (), {"points": sc.points + 1e-6 * rng.standard_normal(sc.points.shape),
+                                 "intensity": sc.intensity})()
+
+    tunnel.scan_at = noisy
+    Q, _ = tunnel.build_map()
+    again = RelocMap(Q)
+    assert again.sha256 != RelocMap(P).sha256 and again.matches(card)
+    assert not RelocMap(P + np.array([1.0, 0.0, 0.0], np.float32)).matches(card)
+    cfg = replace(LongTunnelConfig(), niches=LongTunnelConfig().niches[:1])
+    assert not RelocMap(LongTunnel(cfg).build_map()[0]).matches(card)
+    assert not RelocMap(P[: len(P) // 2]).matches(card)
+    assert not RelocMap(P).matches({"points": len(P)}) and not RelocMap(P).matches({"sample": []})
 
 
 def test_distance_field_matches_the_kd_tree_within_half_a_cell():

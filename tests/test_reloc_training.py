@@ -70,7 +70,7 @@ def test_cli_train_reloc_makes_the_map_use_its_model(tmp_path, capsys):
     assert main(["train-reloc", "--map", str(tmp_path / "map.pcd"), "--steps", "1", "--batch", "2"]) == 0
     model = tmp_path / "map.reloc.onnx"
     meta = json.loads(model.with_suffix(".json").read_text())
-    assert meta["map_sha256"] == RelocMap(P).sha256
+    assert meta["map_sha256"] == RelocMap(P).sha256 and RelocMap(P).matches(meta["map_sample"])
     assert find_model(RelocMap.load(tmp_path / "map.pcd")) == model
     sc = tunnel.scan_at([30.0, 0.0, 2.0, 0.0], seed=2)
     (tmp_path / "scan.pcd").write_bytes(pcd_bytes(sc.points, sc.intensity, sc.ring))

@@ -4,7 +4,10 @@
 positions inside the drift, on a ``spacing`` m grid: columns with a floor and a roof and nothing
 in between, the sensor ``sensor_height`` m above the floor (where the database of Scan Context
 descriptors and the map-cut training scans are placed). ``sha256`` fingerprints the points
-(float32 bytes), so that a trained model is only used with the map it was trained on.
+(float32 bytes), so that a trained model is only used with the map it was trained on. A map
+built again by the simulator on another machine differs in its last bits (the ray caster's
+floating point), and so in a few hundred of its voxels' points: ``sample`` and ``matches``
+recognise it by its geometry instead (a model card's ``map_sample``).
 """
 
 from __future__ import annotations
@@ -19,6 +22,14 @@ from scipy.spatial import cKDTree
 from kinematics.errors import BadInput
 
 __all__ = ["RelocMap", "map_sha256"]
+
+# a map matches a card's sample when its point count is within MATCH_COUNT of the card's and
+# at most MATCH_FAR of the sample lies over MATCH_DIST [m] from the map (the map's own voxel
+# is 0.1 m; another layout leaves its niches, passages or equipment out)
+MATCH_COUNT = 0.02
+MATCH_DIST = 0.2
+MATCH_FAR = 0.002
+SAMPLE_POINTS = 2000
 
 
 def map_sha256(points: np.ndarray) -> str:
@@ -51,6 +62,31 @@ class RelocMap:
         P = np.asarray(cloud.points)
         inten = cloud.fields.get("intensity") if hasattr(cloud, "fields") else None
         return cls(P, None if inten is None else np.asarray(inten), path=Path(path), **kw)
+
+    def sample(self, n: int = SAMPLE_POINTS, seed: int = 0) -> dict:
+        """What a model card keeps of its map: the point count and ``n`` seeded points [m], to the mm."""
+        rng = np.random.default_rng(seed)
+        idx = np.sort(rng.choice(len(self.points), size=min(n, len(self.points)), replace=False))
+        return {"points": int(len(self.points)), "sample": np.round(self.points[idx].astype(float), 3).tolist()}
+
+    def matches(self, card: dict) -> bool:
+        """Whether this is the map of a card's ``sample`` (``RelocMap.sample``): the same layout up to noise.
+
+        Its point count within ``MATCH_COUNT`` of the card's, and at most ``MATCH_FAR`` of the
+        sample farther than ``MATCH_DIST`` from its points. Measured: the long tunnel's map built
+        with its scans moved by 1e-6 m (as another machine's ray caster moves them) changes 330 of
+        its 474930 points and keeps every sample point within 0.1 m; the map one metre along x,
+        or without three of its four niches, does not match.
+        """
+        try:
+            n = int(card["points"])
+            S = np.asarray(card["sample"], float).reshape(-1, 3)
+        except (KeyError, TypeError, ValueError):
+            return False
+        if n <= 0 or len(S) == 0 or abs(len(self.points) - n) > MATCH_COUNT * n:
+            return False
+        d, _ = self.tree.query(S, distance_upper_bound=MATCH_DIST)
+        return float(np.mean(~np.isfinite(d))) <= MATCH_FAR
 
     @cached_property
     def tree(self) -> cKDTree:

@@ -3,9 +3,10 @@
 A model is ``NAME.onnx`` (input ``slices`` (B, 9, 448, 448) float32 from ``project_slices``,
 output ``pose`` (B, 4): x, y, z [m] and yaw [rad] of the LiDAR in the map frame) with
 ``NAME.json`` beside it holding at least ``map_sha256``, the fingerprint of the map it was
-trained for. ``find_model(reloc_map)`` looks for ``<map file stem>.reloc.onnx`` next to the map
-(what ``sprayplan train-reloc`` writes), then for a shipped model in ``perception/models/``
-whose ``map_sha256`` matches.
+trained for, and ``map_sample`` (``RelocMap.sample``). ``find_model(reloc_map)`` looks for
+``<map file stem>.reloc.onnx`` next to the map (what ``sprayplan train-reloc`` writes), then for
+a shipped model in ``perception/models/`` whose ``map_sha256`` matches, or whose ``map_sample``
+the map matches (``RelocMap.matches``: the simulated map built on another machine).
 """
 
 from __future__ import annotations
@@ -70,11 +71,18 @@ def find_model(reloc_map, models: Path = MODELS) -> Path | None:
         side = reloc_map.path.with_name(reloc_map.path.stem + ".reloc.onnx")
         if side.is_file():
             return side
+    cards = []
     for meta in sorted(Path(models).glob("reloc*.json")):
         try:
-            sha = json.loads(meta.read_text()).get("map_sha256")
+            card = json.loads(meta.read_text())
         except (OSError, json.JSONDecodeError):
             continue
-        if sha == reloc_map.sha256 and meta.with_suffix(".onnx").is_file():
+        if isinstance(card, dict) and meta.with_suffix(".onnx").is_file():
+            cards.append((meta, card))
+    for meta, card in cards:
+        if card.get("map_sha256") == reloc_map.sha256:
+            return meta.with_suffix(".onnx")
+    for meta, card in cards:
+        if isinstance(card.get("map_sample"), dict) and reloc_map.matches(card["map_sample"]):
             return meta.with_suffix(".onnx")
     return None

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     model, hist = train(src, args.steps, args.batch, args.seed, minutes=args.minutes,
                         log=lambda s: print(f"train-reloc: {s}", file=sys.stderr))
     sha = export_onnx(model, out)
-    meta = {"model": out.stem, "map": str(args.map), "map_sha256": rmap.sha256,
+    meta = {"model": out.stem, "map": str(args.map), "map_sha256": rmap.sha256, "map_sample": rmap.sample(),
             "pose_box": {"lo": src.lo.tolist(), "hi": src.hi.tolist()},
             "training": {"steps": len(hist), "batch": args.batch, "seed": args.seed,
                          "final_loss": hist[-1]}, "sha256": sha}

@@ -173,7 +173,8 @@ def main(argv=None) -> int:
     minutes = model.train_seconds / 60
     onnx_path = a.out / f"{a.name}.onnx"
     sha = export_onnx(model, onnx_path)
-    meta = {"model": a.name, "map_sha256": rmap.sha256, "map": "sim.long_tunnel.LongTunnel().build_map()",
+    meta = {"model": a.name, "map_sha256": rmap.sha256, "map_sample": rmap.sample(),
+            "map": "sim.long_tunnel.LongTunnel().build_map()",
             "input": "slices (B, 9, 448, 448) float32, perception.reloc.project_slices",
             "output": "pose (B, 4): x, y, z [m], yaw [rad] of the LiDAR in the map frame",
             "pose_box": {"lo": src.lo.tolist(), "hi": src.hi.tolist()},
