@@ -540,6 +540,9 @@ def test_an_inner_arch_that_cuts_a_regular_gap_on_rock_depth_only_is_dropped():
     assert _regular_inside(offs, [True, True, True, False, False, True]) == [True] * 6  # a weak neighbour
     regular = np.array([8.0, 9.0, 10.0, 11.0, 12.0])
     assert _regular_inside(regular, [False, False, True, False, False]) == [True] * 5  # at the spacing
+    # three or four arches: too few gaps to know the spacing without it, kept
+    assert _regular_inside(np.array([9.0, 10.0, 11.0]), [False, True, False]) == [True] * 3
+    assert _regular_inside(np.array([9.0, 9.4, 10.0, 11.0]), [False, True, False, False]) == [True] * 4
     # between arches two spacings apart (one missed): not one gap cut in two, kept
     assert _regular_inside(np.array([8.0, 9.0, 10.4, 11.0, 12.0]), [False, False, True, False, False]) == [True] * 5
 

@@ -496,9 +496,12 @@ def _regular_inside(offsets: np.ndarray, weak: list[bool]) -> list[bool]:
     median gap of the arches without it) into two that are not, is dropped; the captures' bays
     across it are then bays between adjacent arches again. Measured: the dusty scene's seed 7,
     one capture's box at 9.40 m between arches at 9.02 and 9.99 m that five captures placed by
-    their hits; the merge had kept only that capture's bay, 0.6 m of the 1 m bay.
+    their hits; the merge had kept only that capture's bay, 0.6 m of the 1 m bay. It needs three
+    gaps or more without the arch (the median must not be the gap in question).
     """
     keep = [True] * len(offsets)
+    if len(offsets) < 5:
+        return keep
     for i in range(1, len(offsets) - 1):
         if not weak[i] or weak[i - 1] or weak[i + 1]:
             continue

@@ -76,7 +76,9 @@ class RelocMap:
         sample farther than ``MATCH_DIST`` from its points. Measured: the long tunnel's map built
         with its scans moved by 1e-6 m (as another machine's ray caster moves them) changes 330 of
         its 474930 points and keeps every sample point within 0.1 m; the map one metre along x,
-        or without three of its four niches, does not match.
+        or without three of its four niches, does not match (8 % and 2.4 % of the sample over
+        0.2 m). The same layout with other rock relief (``LongTunnelConfig(seed=8)``) matches
+        (0.1 %): the model has learnt the layout, which that map shares.
         """
         try:
             n = int(card["points"])
