@@ -530,7 +530,7 @@ def test_an_end_arch_off_the_regular_spacing_on_rock_depth_only_is_dropped():
 def test_an_inner_arch_that_cuts_a_regular_gap_on_rock_depth_only_is_dropped():
     """Dusty seed 7: one capture's box at 9.40 m, between arches at 9.02 and 9.99 that five
     captures placed by their hits, took the first bay's place; it goes, and an arch at the
-    spacing, or one the scan placed, stays."""
+    spacing, or one the scan placed that no more captures contradict than saw it, stays."""
     from perception.fusion.merge import _regular_inside
 
     offs = np.array([7.94, 9.02, 9.40, 9.99, 10.98, 11.95])
@@ -540,6 +540,12 @@ def test_an_inner_arch_that_cuts_a_regular_gap_on_rock_depth_only_is_dropped():
     assert _regular_inside(offs, [True, True, True, False, False, True]) == [True] * 6  # a weak neighbour
     regular = np.array([8.0, 9.0, 10.0, 11.0, 12.0])
     assert _regular_inside(regular, [False, False, True, False, False]) == [True] * 5  # at the spacing
+    # circular seed 2: one capture's scan placed an arch at 11.46 m by its hits (not weak), where
+    # five captures saw one bay from 10.70 to 11.90 m (doubtful): dropped; not doubtful, kept
+    offs = np.array([8.30, 9.50, 10.70, 11.46, 11.90, 13.10])
+    weak = [True, False, False, False, False, False]
+    assert _regular_inside(offs, [True, False, False, True, False, False], weak) == [True] * 3 + [False] + [True] * 2
+    assert _regular_inside(offs, weak, weak) == [True] * 6
     # three or four arches: too few gaps to know the spacing without it, kept
     assert _regular_inside(np.array([9.0, 10.0, 11.0]), [False, True, False]) == [True] * 3
     assert _regular_inside(np.array([9.0, 9.4, 10.0, 11.0]), [False, True, False, False]) == [True] * 4
@@ -759,6 +765,27 @@ def test_the_dusty_scene_is_perceived_through_its_veil(boom, seed):
     assert len(areas2) == len(cs.truth["bays"]) == 3
     err = _arch_errors(world, cs, areas2)
     assert err.max() <= 0.04 and np.median(err) <= 0.015, (err.max(), np.median(err))
+
+
+@pytest.mark.parametrize("scene_file, seed", [("circular", 2), ("dusty", 7)])
+def test_a_false_inner_arch_does_not_split_a_bay(boom, scene_file, seed, tmp_path):
+    """One capture's false arch between two true ones became an arch of the merge, and the bay
+    the other captures saw across it was lost: circular seed 2, a scan that placed an arch at
+    11.46 m by 153 hits of rock (the middle bay read 85.9 % within +-10 % after the touch-up);
+    dusty seed 7, a box kept at 9.40 m by a capture whose scan was refused (the first bay 58.4 %),
+    with the duct in that bay. Both perceive their three bays now, every plane over its arch (the
+    production path: the capture folder, its PNG images, the shipped detector)."""
+    import sim
+    from perception.detection import ArchDetector
+    from perception.fusion.folder import perceive_folder
+
+    scene = sim.load_scene(f"sim/scenes/{scene_file}.yaml").replace(seed=seed)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, tmp_path, world=world)
+    areas, _ = perceive_folder(tmp_path, boom, detector=ArchDetector())
+    assert len(areas) == len(cs.truth["bays"]) == 3
+    err = _arch_errors(world, cs, areas)
+    assert err.max() <= 0.04, err.max()
 
 
 def test_clutter_beside_a_flange_does_not_move_its_arch(boom, tmp_path):

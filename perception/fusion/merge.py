@@ -16,8 +16,9 @@ off the arch plane (``_oblique_shift``: oblique views read short toward the sens
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
 capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``); an end
 arch off the regular spacing by more than a quarter, whose every plane took its depth from
-the rock, is dropped with its bay (``_regular_ends``), as is such an inner arch that cuts one
-regular gap in two (``_regular_inside``), and so is an end arch every capture
+the rock, is dropped with its bay (``_regular_ends``), as is such an inner arch, or one that
+more captures saw a bay across than saw, that cuts one regular gap in two
+(``_regular_inside``), and so is an end arch every capture
 placed beyond its image's arches (``ArchPlane.beyond``) when fewer than half the captures that
 saw its neighbour placed it (``_confirmed_ends``: rough rock standing out one spacing beyond).
 A capture whose hits of an arch lie over ``HITS_AGREE`` off the others' (three or more placed
@@ -135,7 +136,16 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, vox
     weak = [not any(p.from_arch for _, p in m) for m in members]
     beyond = [all(p.beyond for _, p in m) for m in members]
     seen_by = [{r for r, _ in m} for m in members]
-    inner = [i for i, ok in enumerate(_regular_inside(offsets, weak)) if ok]
+    # captures whose bay spans a group: their arches on either side of it, none at it (rock there)
+    group_of = {(r, j): int(group[k]) for k, (r, j, _) in enumerate(obs)}
+    spanned_by = [set() for _ in members]
+    for r, res in enumerate(results):
+        for b in res.bays:
+            gl, gr = group_of.get((r, b.left)), group_of.get((r, b.right))
+            if gl is not None and gr is not None and abs(gr - gl) == 2:
+                spanned_by[min(gl, gr) + 1].add(r)
+    doubtful = [w or len(sp) > len(sb) for w, sp, sb in zip(weak, spanned_by, seen_by, strict=True)]
+    inner = [i for i, ok in enumerate(_regular_inside(offsets, doubtful, weak)) if ok]
     ends_ok = [a and b for a, b in zip(_regular_ends(offsets[inner], [weak[i] for i in inner]),
                                        _confirmed_ends([seen_by[i] for i in inner], [beyond[i] for i in inner]),
                                        strict=True)]
@@ -487,23 +497,27 @@ def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:
     return out
 
 
-def _regular_inside(offsets: np.ndarray, weak: list[bool]) -> list[bool]:
-    """Which arch groups to keep: not an inner arch that splits one regular gap on weak evidence.
+def _regular_inside(offsets: np.ndarray, doubtful: list[bool], weak: list[bool] | None = None) -> list[bool]:
+    """Which arch groups to keep: not an inner arch that splits one regular gap on doubtful evidence.
 
-    An arch between two the scan placed (``weak`` False for both), whose every observation took
-    its depth from the rock (``weak``: an image's box, from a capture whose scan was not
-    trusted), and which cuts what would be one regular gap (within ``MAX_END_GAP_DEV`` of the
-    median gap of the arches without it) into two that are not, is dropped; the captures' bays
-    across it are then bays between adjacent arches again. Measured: the dusty scene's seed 7,
-    one capture's box at 9.40 m between arches at 9.02 and 9.99 m that five captures placed by
-    their hits; the merge had kept only that capture's bay, 0.6 m of the 1 m bay. It needs three
-    gaps or more without the arch (the median must not be the gap in question).
+    An arch between two the scan placed (``weak`` False for both), which is ``doubtful`` (every
+    observation took its depth from the rock: an image's box, from a capture whose scan was not
+    trusted; or more captures saw a bay across it, rock where it would stand, than saw it), and
+    which cuts what would be one regular gap (within ``MAX_END_GAP_DEV`` of the median gap of
+    the arches without it) into two that are not, is dropped; the captures' bays across it are
+    then bays between adjacent arches again. Measured: the dusty scene's seed 7, one capture's
+    box at 9.40 m between arches at 9.02 and 9.99 m that five captures placed by their hits (the
+    merge had kept only that capture's bay, 0.6 m of the 1 m bay); the circular scene's seed 2,
+    one capture's scan placing an arch at 11.46 m by 153 hits of rock, where five captures saw
+    one bay from 10.70 to 11.90 m. It needs three gaps or more without the arch (the median
+    must not be the gap in question). ``weak`` defaults to ``doubtful``.
     """
+    weak = doubtful if weak is None else weak
     keep = [True] * len(offsets)
     if len(offsets) < 5:
         return keep
     for i in range(1, len(offsets) - 1):
-        if not weak[i] or weak[i - 1] or weak[i + 1]:
+        if not doubtful[i] or weak[i - 1] or weak[i + 1]:
             continue
         rest = np.delete(offsets, i)
         med = float(np.median(np.diff(rest)))
