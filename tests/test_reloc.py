@@ -222,7 +222,7 @@ def test_a_map_built_again_with_noise_matches_its_card_and_another_layout_does_n
     caster): 1e-6 m of noise on its scans changes 330 of its 474930 points and its sha256. The card's
     sample still finds it; the map one metre along, or without three of its four niches, does not."""
     from dataclasses import replace
-
+    from types import SimpleNamespace
 
     tunnel = LongTunnel()
     P, _ = tunnel.build_map()
@@ -233,8 +233,7 @@ def test_a_map_built_again_with_noise_matches_its_card_and_another_layout_does_n
 
     def noisy(pose, seed):
         sc = cast(pose, seed)
-        return type("Scan", (), {"points": sc.points + 1e-6 * rng.standard_normal(sc.points.shape),
-                                 "intensity": sc.intensity})()
+        return SimpleNamespace(points=sc.points + 1e-6 * rng.standard_normal(sc.points.shape), intensity=sc.intensity)
 
     tunnel.scan_at = noisy
     Q, _ = tunnel.build_map()
