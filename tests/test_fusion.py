@@ -788,6 +788,56 @@ def test_a_false_inner_arch_does_not_split_a_bay(boom, scene_file, seed, tmp_pat
     assert err.max() <= 0.04, err.max()
 
 
+def test_rock_behind_the_arches_profile_is_no_next_arch():
+    """``_behind_profile``: seen along the arches' normal about the sensor, the innermost points
+    of a candidate against those of the placed arches, sector by sector (their median)."""
+    from dataclasses import replace
+
+    from perception.fusion.scan3d import ScanConfig, _behind_profile
+
+    rng = np.random.default_rng(1)
+    n = np.array([1.0, 0.0, 0.0])
+
+    def ring(radius, deg0, deg1, x, m=400, spread=0.0):
+        a = np.radians(rng.uniform(deg0, deg1, m))
+        r = radius + rng.uniform(0.0, spread, m)  # behind the innermost: side faces, rock
+        return np.c_[np.full(m, x) + rng.uniform(-0.07, 0.07, m), r * np.cos(a), r * np.sin(a)]
+
+    cfg = ScanConfig()
+    known = np.r_[ring(4.0, 10, 170, 2.0, spread=0.2), ring(4.0, 10, 170, 3.0, spread=0.2)]
+    arch = ring(4.0, 30, 150, 1.0, spread=0.15)  # an arch: its face on the profile, side faces behind
+    rock = ring(4.2, 30, 150, 1.0, spread=0.1)  # rock standing out one spacing beyond: 0.2 m behind
+    assert abs(_behind_profile(arch, known, n, cfg)) < 0.02
+    assert abs(_behind_profile(rock, known, n, cfg) - 0.2) < 0.02
+    narrow = ring(4.2, 30, 60, 1.0)  # 30 deg in common, under 45: undecided
+    assert _behind_profile(narrow, known, n, cfg) is None
+    assert abs(_behind_profile(narrow, known, n, replace(cfg, next_profile_deg=20.0)) - 0.2) < 0.02
+    assert _behind_profile(ring(4.2, 190, 350, 1.0), known, n, cfg) is None  # no sector in common
+
+
+@pytest.mark.parametrize("seed", [2, 8])
+def test_rough_rock_one_spacing_before_the_first_arch_is_no_arch(boom, seed, tmp_path):
+    """On large_overbreak's rough rock, the standing bumps in a slab one spacing before the first
+    arch are spread over it, so their median lies where an arch would: three of the five captures
+    that see the first arch confirmed one there, the merge kept it, and the demo sprayed a bay of
+    rock that is not one (seed 8, efficiency 0.72). Such rock lies behind the arches' profile
+    (``ScanConfig.next_behind``); seeds 1, 2, 5 and 8 perceive their four bays now; here every
+    plane lies within 5 cm of its arch over the whole arch (measured: seed 2 1.5 cm, seed 8 4.8 cm, as the
+    true arches' planes were before; the production path: the capture folder, its PNG images, the
+    shipped detector)."""
+    import sim
+    from perception.detection import ArchDetector
+    from perception.fusion.folder import perceive_folder
+
+    scene = sim.load_scene("sim/scenes/large_overbreak.yaml").replace(seed=seed)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, tmp_path, world=world)
+    areas, _ = perceive_folder(tmp_path, boom, detector=ArchDetector())
+    assert len(areas) == len(cs.truth["bays"]) == 4
+    err = _arch_errors(world, cs, areas)
+    assert err.max() <= 0.05, err.max()
+
+
 def test_clutter_beside_a_flange_does_not_move_its_arch(boom, tmp_path):
     """Cables and lamps along the wall stand out of the rock beside an arch like its flange, and
     their hits within the hit band widen the flange face's hits on one side: the dusty scene's

@@ -36,7 +36,12 @@ of its voxels):
    an oblique view sees rock at grazing angles, whose bumps look like hits): one spacing beyond
    the outermost arches, ``min_confirm`` hits centred within ``next_tol`` of there confirm an
    arch the camera saw cut by its border; the rings see its near side face only, so it is
-   placed one measured spacing beyond (its side face would put it half a flange short).
+   placed one measured spacing beyond (its side face would put it half a flange short). The
+   arches are one shape along the tunnel: seen about the sensor across the arches' normal, the
+   innermost hits of a next arch lie where those of the capture's placed arches lie, sector by
+   sector; rough rock standing out one spacing beyond lies behind them, by about the arches'
+   depth. Where the two share ``next_profile_deg`` of sectors or more and the candidate's
+   innermost hits lie more than ``next_behind`` behind (median over the sectors), it is rock.
 7. **Bays**: every voxel between two adjacent planes, clear of each arch's measured half width
    by ``margin`` [m] (or, beside and under a flange, not standing ``rock_height`` out of the
    rock): the bay's rock over the whole profile the rings cover, foot to foot. The floor (rock
@@ -87,7 +92,11 @@ class ScanConfig:
     (``ArchPlane.hits``, for ``merge_captures``) are those of hit voxels standing within this
     of the hits' 95 % height: the inner flange's face; min_axis_angle_deg: a bay's rock cell beside
     the floor whose normal lies within this of the arches' normal (the tunnel axis) is left out:
-    it faces along the tunnel, not the nozzle.
+    it faces along the tunnel, not the nozzle; next_sector_deg, next_profile_deg, next_behind:
+    the profile test of step 6 (sectors about the sensor; measured over 134 next arches the scan
+    accepted in 28 simulated capture folders, large_overbreak, frontal, dusty and circular seeds:
+    of 31 false ones with 45 deg of sectors in common 30 lay 0.12-0.44 m behind, of 53 true ones
+    51 within 0.065 m).
     """
 
     exclude: float = 0.25
@@ -114,6 +123,9 @@ class ScanConfig:
     min_support: int = 30
     hit_band: float = 0.12
     min_axis_angle_deg: float = 20.0
+    next_sector_deg: float = 3.0
+    next_profile_deg: float = 45.0
+    next_behind: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -473,6 +485,9 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                 continue  # not where an arch one spacing beyond would stand (rock at the reference's edge)
             if len(sel) < cfg.min_confirm:
                 continue
+            behind = _behind_profile(V[sel], V[np.concatenate([found[k] for k in order if k in found])], n, cfg)
+            if behind is not None and behind > cfg.next_behind:
+                continue  # rough rock one spacing beyond, behind the arches' profile
             # the rings see its near side face only (the camera saw it cut by its border): the hits
             # confirm it, its plane stands one measured spacing beyond (arches stand at a regular
             # spacing; the side face would put it half a flange short)
@@ -534,6 +549,33 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
     return ScanArches(n, t_arch, hw, hits, n_next, bays, V, samples, from_arch, tv, tuple(int(k) for k in rejected),
                       _raw_hits(pts, inv, len(V), {k: sel for k, sel in found.items() if k in order}, h,
                                 cfg.hit_band))
+
+
+def _behind_profile(cand: np.ndarray, known: np.ndarray, n: np.ndarray, cfg: ScanConfig) -> float | None:
+    """How far the innermost of ``cand`` lie behind the innermost of ``known`` about the sensor [m].
+
+    Both (N, 3) in the scan's frame (the sensor at its origin), seen along the arches' normal
+    ``n`` in sectors of ``next_sector_deg``: per sector both have, the distance from the sensor
+    of the nearest candidate minus that of the nearest known point; their median, or None where
+    they share fewer than ``next_profile_deg`` of sectors.
+    """
+    u = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    nb = int(np.ceil(360.0 / cfg.next_sector_deg))
+
+    def innermost(X: np.ndarray) -> np.ndarray:
+        a, b = X @ u, X @ v
+        sector = np.minimum((np.degrees(np.arctan2(b, a)) + 180.0) // cfg.next_sector_deg, nb - 1).astype(int)
+        r = np.full(nb, np.inf)
+        np.minimum.at(r, sector, np.hypot(a, b))
+        return r
+
+    rc, rk = innermost(cand), innermost(known)
+    both = np.isfinite(rc) & np.isfinite(rk)
+    if both.sum() * cfg.next_sector_deg < cfg.next_profile_deg:
+        return None
+    return float(np.median(rc[both] - rk[both]))
 
 
 def _raw_hits(pts: np.ndarray, inv: np.ndarray, nv: int, found: dict, h: np.ndarray, band: float) -> dict:
