@@ -93,10 +93,11 @@ class ScanConfig:
     of the hits' 95 % height: the inner flange's face; min_axis_angle_deg: a bay's rock cell beside
     the floor whose normal lies within this of the arches' normal (the tunnel axis) is left out:
     it faces along the tunnel, not the nozzle; next_sector_deg, next_profile_deg, next_behind:
-    the profile test of step 6 (sectors about the sensor; measured over 134 next arches the scan
-    accepted in 28 simulated capture folders, large_overbreak, frontal, dusty and circular seeds:
-    of 31 false ones with 45 deg of sectors in common 30 lay 0.12-0.44 m behind, of 53 true ones
-    51 within 0.065 m).
+    the profile test of step 6 (sectors about the sensor). Measured over the 134 next arches the
+    scan accepted without it in 27 simulated capture folders (large_overbreak seeds 1-10,
+    frontal 1-5, dusty 3-9, circular 1-5): of the 31 false ones sharing 45 deg of sectors, 30
+    lay 0.12-0.44 m behind, one 0.01 m; of the 53 true ones 51 within 0.065 m, two 0.18 and
+    0.23 m (the arch nearest the second sweep's captures, which others place by its hits).
     """
 
     exclude: float = 0.25
