@@ -20,6 +20,10 @@ RIG_MOVE_MIN_M2 = 0.5  # [m^2] of the bays left unreachable before the rig moves
 RIG_MOVE_GAIN = 0.5  # the move is made only if it leaves at most this share of that unreachable
 PATCH_MIN_GAIN = 0.02  # a touch-up of measured thin patches is kept when it lifts the measured share this much
 RESCAN_NEAR_M = 1.0  # [m] a patch of the first selection this near one left unmeasured needs no view of its own
+# The second scan's thickness on the perceived bays (5 cm voxels): the normal line from this many
+# neighbours, about 0.5 m across (the footprint's scale). With the thickness tool's 100 (0.28 m)
+# rough rock tilted it: large_overbreak's bays read 2.5-3.4 mm thin (docs/planner.md, step 3).
+THICKNESS_K_NORMAL = 300
 
 __all__ = ["areas_against_truth", "bays_along_axis", "rock_surface", "run_demo", "shifted_areas",
            "thickness_unmeasured", "touch_up_areas"]
@@ -181,7 +185,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
     from kinematics.robot import load_robot
     from perception.area import areas_to_json
     from perception.cloud import PointCloud
-    from perception.thickness import measure_thickness
+    from perception.thickness import ThicknessConfig, measure_thickness
     from planner.coverage import simulate_coverage
     from planner.params import SprayParams
     from planner.plan import plan_areas
@@ -316,7 +320,7 @@ def run_demo(scene_path: str | Path | None, out_dir: str | Path, verbose: bool =
         # thickness on the perceived bays' own points (the rock between the arches)
         bay_pts = np.concatenate([a.points for a in areas])
         res = measure_thickness(PointCloud(bay_pts, frame="base_link"),
-                                PointCloud(after_pts, frame="base_link"))
+                                PointCloud(after_pts, frame="base_link"), ThicknessConfig(k_normal=THICKNESS_K_NORMAL))
         measured = np.asarray(res.thickness)
         # the measurement against the simulated truth: thickness of the nearest rock vertex
         from scipy.spatial import cKDTree

@@ -137,3 +137,33 @@ def test_simulated_rock_layer_reads_its_thickness(boom):
     assert len(t) > 0.8 * len(before)
     assert abs(bias) < 0.0015
     assert np.median(np.abs(t - 0.10)) < 0.010
+
+
+def test_the_demos_second_scan_reads_a_layer_on_rough_rock_unbiased(boom):
+    """The demo measures on the perceived bays' 5 cm voxels. There the thickness tool's 100
+    neighbours for the normal line span 0.28 m, and on large_overbreak's rock (0.4 m of
+    overbreak, 5 cm roughness) that line leans off the lining: a 10 cm layer read 0.89 mm thin
+    here, and over the demo's bays 3.0 mm (seed 8), enough to call 94 mm rock thin and lay
+    patches on it. The demo's ``THICKNESS_K_NORMAL`` (300, about 0.5 m) reads it 0.38 mm thin."""
+    from perception.fusion.voxel import voxel_merge
+    from sim import SimWorld, load_scene
+    from sim.materials import Material
+    from sprayplan.pipeline import THICKNESS_K_NORMAL
+
+    w = SimWorld(load_scene(REPO / "sim/scenes/large_overbreak.yaml"), robot=boom)
+    after_w = w.with_tunnel(w.tunnel.sprayed(np.full(w.tunnel.rock_shape, 0.10)))
+    b_pts, a_pts = [], []
+    for cid, q in enumerate(w.scan_joints()[:2]):
+        b, a = w.scan(q, cid), after_w.scan(q, cid)
+        b_pts.append(b.points_world()[b.material == Material.ROCK])
+        a_pts.append(a.points_world())
+    before = np.concatenate(b_pts)
+    frac = np.abs(before[:, 0] - np.round(before[:, 0]))
+    before, _ = voxel_merge(before[(frac > 0.25) & (before[:, 2] > 0.8)], None, 0.05)
+    after = PointCloud(np.concatenate(a_pts), frame="world")
+    bias = {}
+    for k in (ThicknessConfig().k_normal, THICKNESS_K_NORMAL):
+        t = measure_thickness(PointCloud(before, frame="world"), after, ThicknessConfig(k_normal=k)).thickness
+        bias[k] = float(np.median(t[np.isfinite(t)])) - 0.10
+    print(f"10 cm layer on large_overbreak's rock, 5 cm voxels: median bias {bias}")
+    assert abs(bias[THICKNESS_K_NORMAL]) < 0.0006
