@@ -767,6 +767,20 @@ def test_the_dusty_scene_is_perceived_through_its_veil(boom, seed):
     assert err.max() <= 0.04 and np.median(err) <= 0.015, (err.max(), np.median(err))
 
 
+def _perceived_folder(boom, scene_file: str, seed: int, folder):
+    """The scene's seed simulated into a capture folder and perceived from it with the shipped
+    detector: (world, captures, areas)."""
+    import sim
+    from perception.detection import ArchDetector
+    from perception.fusion.folder import perceive_folder
+
+    scene = sim.load_scene(f"sim/scenes/{scene_file}.yaml").replace(seed=seed)
+    world = sim.SimWorld(scene, robot=boom)
+    cs = sim.simulate(scene, folder, world=world)
+    areas, _ = perceive_folder(folder, boom, detector=ArchDetector())
+    return world, cs, areas
+
+
 @pytest.mark.parametrize("scene_file, seed", [("circular", 2), ("dusty", 7)])
 def test_a_false_inner_arch_does_not_split_a_bay(boom, scene_file, seed, tmp_path):
     """One capture's false arch between two true ones became an arch of the merge, and the bay
@@ -775,14 +789,7 @@ def test_a_false_inner_arch_does_not_split_a_bay(boom, scene_file, seed, tmp_pat
     dusty seed 7, a box kept at 9.40 m by a capture whose scan was refused (the first bay 58.4 %),
     with the duct in that bay. Both perceive their three bays now, every plane over its arch (the
     production path: the capture folder, its PNG images, the shipped detector)."""
-    import sim
-    from perception.detection import ArchDetector
-    from perception.fusion.folder import perceive_folder
-
-    scene = sim.load_scene(f"sim/scenes/{scene_file}.yaml").replace(seed=seed)
-    world = sim.SimWorld(scene, robot=boom)
-    cs = sim.simulate(scene, tmp_path, world=world)
-    areas, _ = perceive_folder(tmp_path, boom, detector=ArchDetector())
+    world, cs, areas = _perceived_folder(boom, scene_file, seed, tmp_path)
     assert len(areas) == len(cs.truth["bays"]) == 3
     err = _arch_errors(world, cs, areas)
     assert err.max() <= 0.04, err.max()
@@ -825,14 +832,7 @@ def test_rough_rock_one_spacing_before_the_first_arch_is_no_arch(boom, seed, tmp
     plane lies within 5 cm of its arch over the whole arch (measured: seed 2 1.5 cm, seed 8 4.8 cm, as the
     true arches' planes were before; the production path: the capture folder, its PNG images, the
     shipped detector)."""
-    import sim
-    from perception.detection import ArchDetector
-    from perception.fusion.folder import perceive_folder
-
-    scene = sim.load_scene("sim/scenes/large_overbreak.yaml").replace(seed=seed)
-    world = sim.SimWorld(scene, robot=boom)
-    cs = sim.simulate(scene, tmp_path, world=world)
-    areas, _ = perceive_folder(tmp_path, boom, detector=ArchDetector())
+    world, cs, areas = _perceived_folder(boom, "large_overbreak", seed, tmp_path)
     assert len(areas) == len(cs.truth["bays"]) == 4
     err = _arch_errors(world, cs, areas)
     assert err.max() <= 0.05, err.max()

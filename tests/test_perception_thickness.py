@@ -107,6 +107,24 @@ def test_thickness_cli_bad_input_exit_2(tmp_path):
     assert r.returncode == 2 and "b.pcd" in r.stderr and "Traceback" not in r.stderr
 
 
+def _layer_scans(boom, scene: str) -> tuple[np.ndarray, PointCloud]:
+    """The scene's first two scans before (its mid-bay rock, away from the arches' steel and
+    the floor) and after a 10 cm layer laid along the lining's normal (world frame)."""
+    from sim import SimWorld, load_scene
+    from sim.materials import Material
+
+    w = SimWorld(load_scene(REPO / f"sim/scenes/{scene}.yaml"), robot=boom)
+    after_w = w.with_tunnel(w.tunnel.sprayed(np.full(w.tunnel.rock_shape, 0.10)))
+    b_pts, a_pts = [], []
+    for cid, q in enumerate(w.scan_joints()[:2]):
+        b, a = w.scan(q, cid), after_w.scan(q, cid)
+        b_pts.append(b.points_world()[b.material == Material.ROCK])
+        a_pts.append(a.points_world())
+    before = np.concatenate(b_pts)
+    frac = np.abs(before[:, 0] - np.round(before[:, 0]))
+    return before[(frac > 0.25) & (before[:, 2] > 0.8)], PointCloud(np.concatenate(a_pts), frame="world")
+
+
 def test_simulated_rock_layer_reads_its_thickness(boom):
     """A 10 cm layer built along the lining's normal on the simulator's rough rock.
 
@@ -115,21 +133,8 @@ def test_simulated_rock_layer_reads_its_thickness(boom):
     too. The earlier measurement read this layer 2.0 mm thin with a 13.6 mm median error and
     left 42 % of the points unmeasured (on the demo's perceived bays: 4.5 mm thin).
     """
-    from sim import SimWorld, load_scene
-    from sim.materials import Material
-
-    w = SimWorld(load_scene(REPO / "sim/scenes/frontal.yaml"), robot=boom)
-    after_w = w.with_tunnel(w.tunnel.sprayed(np.full(w.tunnel.rock_shape, 0.10)))
-    b_pts, a_pts = [], []
-    for cid, q in enumerate(w.scan_joints()[:2]):
-        b, a = w.scan(q, cid), after_w.scan(q, cid)
-        b_pts.append(b.points_world()[b.material == Material.ROCK])
-        a_pts.append(a.points_world())
-    before = np.concatenate(b_pts)
-    # mid-bay rock, away from the arches' steel and the floor
-    frac = np.abs(before[:, 0] - np.round(before[:, 0]))
-    before = before[(frac > 0.25) & (before[:, 2] > 0.8)]
-    res = measure_thickness(PointCloud(before, frame="world"), PointCloud(np.concatenate(a_pts), frame="world"))
+    before, after = _layer_scans(boom, "frontal")
+    res = measure_thickness(PointCloud(before, frame="world"), after)
     t = res.thickness[np.isfinite(res.thickness)]
     bias = float(np.median(t)) - 0.10
     print(f"10 cm layer on simulated rock: median bias {bias * 1e3:.2f} mm, |error| "
@@ -146,21 +151,10 @@ def test_the_demos_second_scan_reads_a_layer_on_rough_rock_unbiased(boom):
     here, and over the demo's bays 3.0 mm (seed 8), enough to call 94 mm rock thin and lay
     patches on it. The demo's ``THICKNESS_K_NORMAL`` (300, about 0.5 m) reads it 0.38 mm thin."""
     from perception.fusion.voxel import voxel_merge
-    from sim import SimWorld, load_scene
-    from sim.materials import Material
     from sprayplan.pipeline import THICKNESS_K_NORMAL
 
-    w = SimWorld(load_scene(REPO / "sim/scenes/large_overbreak.yaml"), robot=boom)
-    after_w = w.with_tunnel(w.tunnel.sprayed(np.full(w.tunnel.rock_shape, 0.10)))
-    b_pts, a_pts = [], []
-    for cid, q in enumerate(w.scan_joints()[:2]):
-        b, a = w.scan(q, cid), after_w.scan(q, cid)
-        b_pts.append(b.points_world()[b.material == Material.ROCK])
-        a_pts.append(a.points_world())
-    before = np.concatenate(b_pts)
-    frac = np.abs(before[:, 0] - np.round(before[:, 0]))
-    before, _ = voxel_merge(before[(frac > 0.25) & (before[:, 2] > 0.8)], None, 0.05)
-    after = PointCloud(np.concatenate(a_pts), frame="world")
+    before, after = _layer_scans(boom, "large_overbreak")
+    before, _ = voxel_merge(before, None, 0.05)
     bias = {}
     for k in (ThicknessConfig().k_normal, THICKNESS_K_NORMAL):
         t = measure_thickness(PointCloud(before, frame="world"), after, ThicknessConfig(k_normal=k)).thickness
