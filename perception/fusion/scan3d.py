@@ -477,6 +477,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                 pairs = [*pairs, (a, b)]
 
     n_next = 0
+    placed_hits = [found[k] for k in order if k in found]  # the profile a next arch must lie on
     if frontal and len(found) >= 2 and spacing > 2 * cfg.slab:
         cand_all = np.flatnonzero(standing)
         for end, sign in ((order[-1], 1.0), (order[0], -1.0)):
@@ -486,7 +487,7 @@ def scan_arches(points: np.ndarray, planes: list[ArchPlane | None], pairs: list[
                 continue  # not where an arch one spacing beyond would stand (rock at the reference's edge)
             if len(sel) < cfg.min_confirm:
                 continue
-            behind = _behind_profile(V[sel], V[np.concatenate([found[k] for k in order if k in found])], n, cfg)
+            behind = _behind_profile(V[sel], V[np.concatenate(placed_hits)], n, cfg) if placed_hits else None
             if behind is not None and behind > cfg.next_behind:
                 continue  # rough rock one spacing beyond, behind the arches' profile
             # the rings see its near side face only (the camera saw it cut by its border): the hits
