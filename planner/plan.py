@@ -25,7 +25,7 @@ from planner.clearance import Clearance
 from planner.params import SprayParams
 from planner.raster import SprayPass, raster_passes
 from planner.surface import ProfileSurface, fit_surface
-from planner.timing import PassSegment, Segment, pass_segment, ruckig_move, sample_segments
+from planner.timing import PassSegment, Segment, can_stop, pass_segment, ruckig_move, sample_segments
 from planner.trajectory import JointTrajectory
 from planner.verify import planned_lean, pose_geometry, surface_stats
 
@@ -1007,6 +1007,10 @@ def plan_areas(areas: Sequence[SprayArea], robot: Robot, params: SprayParams | N
                     state = (home, zero, zero)
                 kind = "approach" if first_move else "between passes"
                 aid = -1 if first_move else area.id
+                if not can_stop(lim, seg.end_state()):  # it would leave the boom no move, not even a stop
+                    mask[s0:s1] = False
+                    limit_skips.append("the boom could not stop within the joint limits after this pass")
+                    continue
                 turn = None
                 if (params.spray_turnarounds and sp.kind == "line" and whole_head and pending is not None
                         and pending["key"] == (area.id, sp.layer) and abs(pending["s"] - sp.s) < 1.5 * line_pitch):

@@ -369,6 +369,22 @@ def test_a_move_from_speed_is_checked_against_the_limits_it_really_reaches(boom)
         ruckig_move(boom.limits, start, target)
 
 
+def test_a_pass_is_planned_only_where_the_boom_can_stop_after_it(boom):
+    """Recorded on large_overbreak seed 8's touch-up: a patch line ended with the telescope at
+    7.143 m retracting at 0.478 m/s, 0.13 m from its 7.012 m limit. Braking takes it to 6.981 m,
+    so no move followed it, the fallback stop neither, and planning the touch-up failed. The
+    planner now skips such a pass (``can_stop``); away from the limit, or slower, it stops."""
+    from planner.timing import can_stop
+
+    q = np.array([0.29487, -0.07967, 7.14283, -2.26571, -1.23414])
+    qd = np.array([0.02044, -0.00319, -0.478, -0.01502, 0.03403])
+    zero = np.zeros(5)
+    assert not can_stop(boom.limits, (q, qd, zero))
+    assert can_stop(boom.limits, (q, -qd, zero))  # moving away from the limit
+    assert can_stop(boom.limits, (q, 0.5 * qd, zero))  # a quarter of the braking distance
+    assert can_stop(boom.limits, (q, zero, zero))
+
+
 def test_feet_out_of_reach_lean_up_the_wall_and_the_verifier_judges_the_lean(boom, bay, planned):
     from planner import JointTrajectory
 

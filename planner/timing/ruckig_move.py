@@ -12,7 +12,7 @@ from kinematics.errors import SprayplanError
 from kinematics.limits import JointLimits
 from planner.timing.segment import Segment
 
-__all__ = ["RuckigMove", "ruckig_move", "ruckig_trajectory"]
+__all__ = ["RuckigMove", "can_stop", "ruckig_move", "ruckig_trajectory"]
 
 
 class RuckigMove(Segment):
@@ -95,3 +95,22 @@ def ruckig_move(limits: JointLimits, start: tuple, target: tuple, area_id: int =
         raise SprayplanError(f"the {kind} move would leave the joint position limits "
                              f"(extrema {lo.round(3).tolist()} .. {hi.round(3).tolist()})")
     return move
+
+
+def can_stop(limits: JointLimits, state: tuple, margin: float = 0.999) -> bool:
+    """Whether the boom in ``state`` ``(q, qd, qdd)`` can brake to rest within the position limits.
+
+    The time-optimal brake (Ruckig's velocity interface to zero velocity), whose travel every
+    move from that state has to cover first: a pass that ends moving fast toward a limit leaves
+    no move after it, not even a stop (large_overbreak seed 8's touch-up: the telescope at 7.143
+    m, moving at -0.478 m/s, braked to 6.982 m against its 7.012 m limit).
+    """
+    try:
+        traj = ruckig_trajectory(limits, state, None, "a brake", margin)
+    except SprayplanError:
+        return False
+    # sampled every 5 ms: under the velocity interface Ruckig's own position extrema are not
+    # the trajectory's (a telescope minimum of 0.0 m on every brake)
+    brake = RuckigMove(traj, len(limits.names), -1, "brake")
+    q, _, _ = brake.evaluate(np.linspace(0.0, brake.duration, max(int(brake.duration / 0.005), 1) + 1))
+    return not (np.any(q.min(axis=0) < limits.lower - 1e-9) or np.any(q.max(axis=0) > limits.upper + 1e-9))
