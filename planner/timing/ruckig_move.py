@@ -103,7 +103,7 @@ def can_stop(limits: JointLimits, state: tuple, margin: float = 0.999) -> bool:
     The time-optimal brake (Ruckig's velocity interface to zero velocity), whose travel every
     move from that state has to cover first: a pass that ends moving fast toward a limit leaves
     no move after it, not even a stop (large_overbreak seed 8's touch-up: the telescope at 7.143
-    m, moving at -0.478 m/s, braked to 6.982 m against its 7.012 m limit).
+    m, moving at -0.478 m/s, braked to 6.981 m against its 7.012 m limit).
     """
     try:
         traj = ruckig_trajectory(limits, state, None, "a brake", margin)
