@@ -187,8 +187,9 @@ def _cut(traj, limits, k, person, clearance, reason, cfg, hold) -> InterlockResu
                           np.vstack([traj.accelerations[:k + 1], a]),
                           np.r_[traj.spray_on[:k], np.zeros(1 + len(p), bool)], traj.spray, traj.limits,
                           _shift_leaned(traj.leaned, 0.0, traj.time_from_start[k], 0.0))
-    lo, hi = out.positions.min(0), out.positions.max(0)
-    if np.any(lo < limits.lower - 1e-9) or np.any(hi > limits.upper + 1e-9):
+    from planner.timing.ruckig_move import leaves_limits
+
+    if leaves_limits(limits, out.positions.min(0), out.positions.max(0)):
         raise SprayplanError("the interlock stop would leave the joint position limits; the boom moves too fast "
                              "near a limit for a jerk-limited stop")
     return InterlockResult(out, True, k, float(traj.time_from_start[k]), float(stop.duration), person, clearance,

@@ -12,7 +12,7 @@ from kinematics.errors import SprayplanError
 from kinematics.limits import JointLimits
 from planner.timing.segment import Segment
 
-__all__ = ["RuckigMove", "can_stop", "ruckig_move", "ruckig_trajectory"]
+__all__ = ["RuckigMove", "can_stop", "leaves_limits", "ruckig_move", "ruckig_trajectory"]
 
 
 class RuckigMove(Segment):
@@ -91,7 +91,7 @@ def ruckig_move(limits: JointLimits, start: tuple, target: tuple, area_id: int =
     traj = ruckig_trajectory(limits, start, target, f"a {kind} move", margin)
     move = RuckigMove(traj, nq, area_id, kind)
     lo, hi = move.position_extrema()
-    if _outside(limits, lo, hi):
+    if leaves_limits(limits, lo, hi):
         raise SprayplanError(f"the {kind} move would leave the joint position limits "
                              f"(extrema {lo.round(3).tolist()} .. {hi.round(3).tolist()})")
     return move
@@ -113,9 +113,9 @@ def can_stop(limits: JointLimits, state: tuple, margin: float = 0.999) -> bool:
     # the trajectory's (a telescope minimum of 0.0 m on every brake)
     brake = RuckigMove(traj, len(limits.names), -1, "brake")
     q, _, _ = brake.evaluate(np.linspace(0.0, brake.duration, max(int(brake.duration / 0.005), 1) + 1))
-    return not _outside(limits, q.min(axis=0), q.max(axis=0))
+    return not leaves_limits(limits, q.min(axis=0), q.max(axis=0))
 
 
-def _outside(limits: JointLimits, lo: np.ndarray, hi: np.ndarray) -> bool:
+def leaves_limits(limits: JointLimits, lo: np.ndarray, hi: np.ndarray) -> bool:
     """Whether per-joint extrema ``lo`` .. ``hi`` leave the position limits."""
     return bool(np.any(lo < limits.lower - 1e-9) or np.any(hi > limits.upper + 1e-9))
