@@ -111,8 +111,10 @@ def _over_the_arch(name: str, cs, areas, boom) -> np.ndarray:
                         cs, areas)
 
 
-def _arch_errors(world, cs, areas) -> np.ndarray:
-    """``_over_the_arch`` in ``world``: each plane against the true arch nearest a point of it (in the world)."""
+def _arch_errors(world, cs, areas, per_plane: bool = False):
+    """``_over_the_arch`` in ``world``: each plane against the true arch nearest a point of it (in the world).
+
+    All distances in one array, or with ``per_plane`` one array per plane."""
     T = np.linalg.inv(world.T_world_base)
     arch_x = np.array([a["x"] for a in cs.truth["arches"]])
     out = []
@@ -121,7 +123,7 @@ def _arch_errors(world, cs, areas) -> np.ndarray:
             xw = (world.T_world_base @ np.r_[-row[3] * row[:3], 1.0])[0]
             line = world.tunnel.design_line(0.2, x=float(arch_x[np.argmin(np.abs(arch_x - xw))]))[0]
             out.append(np.abs((line @ T[:3, :3].T + T[:3, 3]) @ row[:3] + row[3]))
-    return np.concatenate(out)
+    return out if per_plane else np.concatenate(out)
 
 
 @pytest.mark.parametrize("name", ["frontal", "inclined"])
@@ -836,6 +838,32 @@ def test_rough_rock_one_spacing_before_the_first_arch_is_no_arch(boom, seed, tmp
     assert len(areas) == len(cs.truth["bays"]) == 4
     err = _arch_errors(world, cs, areas)
     assert err.max() <= 0.05, err.max()
+
+
+def test_an_end_arch_seen_only_at_the_rocks_depth_goes_one_spacing_beyond(boom, tmp_path):
+    """Where no capture placed the arch beyond the last placed one by its hits, and every plane
+    of it took its depth from the rock (the image's edges at the rock's depth, or a next arch on
+    a few hits), the merge puts it one merged spacing beyond its placed neighbour within a
+    quarter of a spacing (``merge.MAX_END_GAP_DEV``), not within ``NEXT_TOL`` only. Such planes
+    scatter by 0.25 m on rough rock: large_overbreak seed 10's five put its last arch 19 cm short,
+    and the demo's last bay read 60.4 % within +-10 % before the touch-up and 76.6 % after. Here
+    every plane's median distance to its arch, over the whole arch, is under 4 cm (measured at
+    most 3.5 cm; the last arch 17.2 cm without the rule). Their largest distances, 5.8-10.3 cm,
+    come from the merged normal's tilt, not from this."""
+    from perception.fusion.merge import _beyond_by_spacing
+
+    offsets = np.array([9.0, 9.8, 10.6, 11.4, 12.05])
+    placed = [True, True, True, True, False]
+    assert _beyond_by_spacing(offsets, placed)[-1] == 12.05  # 15 cm off one spacing: kept
+    assert _beyond_by_spacing(offsets, placed, [False] * 4 + [True])[-1] == pytest.approx(12.2)
+    assert _beyond_by_spacing(offsets, placed, [False] * 5)[-1] == 12.05  # its depth from the arch
+    far = offsets + [0, 0, 0, 0, 0.4]  # half a spacing past: not the next arch, kept where seen
+    assert _beyond_by_spacing(far, placed, [False] * 4 + [True])[-1] == far[-1]
+
+    world, cs, areas = _perceived_folder(boom, "large_overbreak", 10, tmp_path)
+    assert len(areas) == len(cs.truth["bays"]) == 4
+    med = [float(np.median(e)) for e in _arch_errors(world, cs, areas, per_plane=True)]
+    assert max(med) <= 0.04, med
 
 
 def test_clutter_beside_a_flange_does_not_move_its_arch(boom, tmp_path):

@@ -14,7 +14,9 @@ hits past its edge, ``_offset``),
 moved away from the sensor by 0.42 x the scan's range noise x the tangent of the view's angle
 off the arch plane (``_oblique_shift``: oblique views read short toward the sensor). An
 end arch no scan placed (seen cut by the image border, placed one spacing beyond by each
-capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``); an end
+capture) goes one merged spacing beyond its placed neighbour (``_beyond_by_spacing``: within
+``NEXT_TOL`` of there, or a quarter of the spacing where its every plane took its depth from
+the rock); an end
 arch off the regular spacing by more than a quarter, whose every plane took its depth from
 the rock, is dropped with its bay (``_regular_ends``), as is such an inner arch, or one that
 more captures saw a bay across than saw, that cuts one regular gap in two
@@ -131,9 +133,9 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, vox
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
         w_all = np.where(suspect, w_all * SUSPECT_WEIGHT, w_all)
     offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
-    if n_fit is not None:
-        offsets = _beyond_by_spacing(offsets, placed_g)
     weak = [not any(p.from_arch for _, p in m) for m in members]
+    if n_fit is not None:
+        offsets = _beyond_by_spacing(offsets, placed_g, weak)
     beyond = [all(p.beyond for _, p in m) for m in members]
     seen_by = [{r for r, _ in m} for m in members]
     # captures whose bay spans a group: their arches on either side of it, none at it (rock there)
@@ -474,14 +476,19 @@ def _along_ring(X: np.ndarray) -> np.ndarray:
     return d @ np.linalg.eigh(d.T @ d)[1][:, 1]
 
 
-def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:
+def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool], weak: list[bool] | None = None) -> np.ndarray:
     """Arches at the ends that no scan placed by its hits, one spacing beyond the placed ones.
 
     A capture sees the arch beyond its outermost ones cut by the image border and the rings
     only on its near side face; it places that arch one spacing (its own, measured on its
     pieces of arch) beyond. Merged, the spacing of the arches placed by their hits over every
     capture is surer. Kept where the captures put it more than ``NEXT_TOL`` [m] from there
-    (not one spacing beyond) or where fewer than two adjacent arches were placed.
+    (not one spacing beyond) or where fewer than two adjacent arches were placed. Where every
+    plane of it took its depth from the rock (``weak``: the image's edges at the rock's depth,
+    or a next arch on a few hits), the tolerance is a quarter of the spacing
+    (``MAX_END_GAP_DEV``, as ``_regular_ends`` drops such an arch beyond it): those planes
+    scatter by 0.25 m on rough rock (large_overbreak seed 10: five put its last arch 19 cm
+    short, 15 cm from one spacing beyond; placed by the spacing it reads 4.6 cm short).
     """
     idx = [i for i, ok in enumerate(placed) if ok]
     gaps = [offsets[b] - offsets[a] for a, b in zip(idx[:-1], idx[1:], strict=True) if b == a + 1]
@@ -492,7 +499,8 @@ def _beyond_by_spacing(offsets: np.ndarray, placed: list[bool]) -> np.ndarray:
     for end, nxt in ((idx[-1], idx[-1] + 1), (idx[0], idx[0] - 1)):
         if 0 <= nxt < len(out) and not placed[nxt]:
             t = offsets[end] + np.sign(nxt - end) * spacing
-            if abs(out[nxt] - t) < NEXT_TOL:
+            tol = MAX_END_GAP_DEV * abs(spacing) if weak is not None and weak[nxt] else NEXT_TOL
+            if abs(out[nxt] - t) < tol:
                 out[nxt] = t
     return out
 
