@@ -831,25 +831,23 @@ def test_rough_rock_one_spacing_before_the_first_arch_is_no_arch(boom, seed, tmp
     that see the first arch confirmed one there, the merge kept it, and the demo sprayed a bay of
     rock that is not one (seed 8, efficiency 0.72). Such rock lies behind the arches' profile
     (``ScanConfig.next_behind``); seeds 1, 2, 5 and 8 perceive their four bays now; here every
-    plane lies within 5 cm of its arch over the whole arch (measured: seed 2 1.5 cm, seed 8 4.8 cm, as the
-    true arches' planes were before; the production path: the capture folder, its PNG images, the
-    shipped detector)."""
+    plane lies within 5 cm of its arch over the whole arch (measured: seed 2 1.1 cm, seed 8 1.2 cm;
+    1.5 and 4.8 cm before the normal was pooled near the faces; the production path: the capture
+    folder, its PNG images, the shipped detector)."""
     world, cs, areas = _perceived_folder(boom, "large_overbreak", seed, tmp_path)
     assert len(areas) == len(cs.truth["bays"]) == 4
     err = _arch_errors(world, cs, areas)
     assert err.max() <= 0.05, err.max()
 
 
-def test_an_end_arch_seen_only_at_the_rocks_depth_goes_one_spacing_beyond(boom, tmp_path):
+def test_an_end_arch_seen_only_at_the_rocks_depth_goes_one_spacing_beyond():
     """Where no capture placed the arch beyond the last placed one by its hits, and every plane
     of it took its depth from the rock (the image's edges at the rock's depth, or a next arch on
     a few hits), the merge puts it one merged spacing beyond its placed neighbour within a
     quarter of a spacing (``merge.MAX_END_GAP_DEV``), not within ``NEXT_TOL`` only. Such planes
     scatter by 0.25 m on rough rock: large_overbreak seed 10's five put its last arch 19 cm short,
-    and the demo's last bay read 60.4 % within +-10 % before the touch-up and 76.6 % after. Here
-    every plane's median distance to its arch, over the whole arch, is under 4 cm (measured at
-    most 3.5 cm; the last arch 17.2 cm without the rule). Their largest distances, 5.8-10.3 cm,
-    come from the merged normal's tilt, not from this."""
+    15 cm from one spacing beyond, and the demo's last bay read 60.4 % within +-10 % before the
+    touch-up and 76.6 % after (its capture folder: the next test)."""
     from perception.fusion.merge import _beyond_by_spacing
 
     offsets = np.array([9.0, 9.8, 10.6, 11.4, 12.05])
@@ -860,10 +858,20 @@ def test_an_end_arch_seen_only_at_the_rocks_depth_goes_one_spacing_beyond(boom, 
     far = offsets + [0, 0, 0, 0, 0.4]  # half a spacing past: not the next arch, kept where seen
     assert _beyond_by_spacing(far, placed, [False] * 4 + [True])[-1] == far[-1]
 
-    world, cs, areas = _perceived_folder(boom, "large_overbreak", 10, tmp_path)
+
+@pytest.mark.parametrize("seed, limit", [(6, 0.03), (10, 0.06)])
+def test_rock_hits_beside_the_flanges_do_not_tilt_the_arches_normal(boom, seed, limit, tmp_path):
+    """On large_overbreak's rough rock some captures' hits of an arch hold rock bumps beside the
+    flange, and their scatter tilted the pooled normal: the planes lay up to 9.4 cm (seed 6) and
+    10.3 cm (seed 10) from their arches over the whole arch. The normal is pooled again from the
+    hits near each arch's face (``merge.POOL_SLACK``). Measured here: 2.1 and 4.8 cm, every
+    plane's median distance at most 2.9 cm. Seed 10's last arch needs the quarter-spacing rule
+    above as well: its median distance is 19.8 cm without it, 17.2 cm with neither."""
+    world, cs, areas = _perceived_folder(boom, "large_overbreak", seed, tmp_path)
     assert len(areas) == len(cs.truth["bays"]) == 4
-    med = [float(np.median(e)) for e in _arch_errors(world, cs, areas, per_plane=True)]
-    assert max(med) <= 0.04, med
+    err = _arch_errors(world, cs, areas, per_plane=True)
+    assert max(e.max() for e in err) <= limit, [round(float(e.max()), 4) for e in err]
+    assert max(float(np.median(e)) for e in err) <= 0.04
 
 
 def test_clutter_beside_a_flange_does_not_move_its_arch(boom, tmp_path):

@@ -5,7 +5,10 @@ position along the mean arch normal: planes closer than ``merge_gap`` are one ar
 groups share one normal (the arches stand parallel): where the scan placed arches by their
 hits (``ArchPlane.hits``, the inner flange's face), the least direction of those hits pooled
 over every capture, arch by arch (``_pooled_normal``: each capture sees a piece of the ring,
-all of them together its whole span); else the weighted mean of the captures' normals. A
+all of them together its whole span), pooled again, once the offsets are known, from each
+observation's hits near its arch's face (``_near_faces``: within the face's half width +
+``POOL_SLACK``, twice; rock bumps beside a flange had tilted it); else the weighted mean of the
+captures' normals. A
 group's offset along it is the weighted median of its observations' (weight: samples; planes
 whose depth came from the rock, not the arch, and, in a group the scan placed, planes it did
 not, count 5 %); a placed plane's offset is midway between its hits' 2 and 98 % quantiles
@@ -42,6 +45,7 @@ mean of the captures' normals and their planes' offsets it was 3.0-6.4 cm (front
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -71,6 +75,9 @@ NOISE_CELL = 0.25
 NOISE_MIN = 10
 # a capture off on this many arches that others place (and on half those it shares) is off on all
 OFF_CAPTURE_MIN = 2
+# the pooled normal taken again from the hits near each arch's face (``merge_captures``)
+POOL_SLACK = 0.05
+POOL_PASSES = 2
 SUSPECT_WEIGHT = 1e-3  # its planes count only where nothing else sees the arch
 # a spray area's normals: the rock's plane over 3 sigma_ref of the default footprint
 AREA_NORMAL_RADIUS = 0.45
@@ -100,6 +107,7 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, vox
     n_all = np.array([p.normal if p.normal @ ref >= 0 else -p.normal for _, _, p in obs])
     n_mean = (w_all[:, None] * n_all).sum(axis=0)
     n_mean /= np.linalg.norm(n_mean)  # arches stand parallel: one normal for all
+    n_mean0 = n_mean  # the captures' own: how far a pooled normal may turn from it
     s_all = np.array([n_mean @ p.centre for _, _, p in obs])
     order = np.argsort(s_all)
     group = np.empty(len(obs), dtype=int)
@@ -133,6 +141,20 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, vox
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
         w_all = np.where(suspect, w_all * SUSPECT_WEIGHT, w_all)
     offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
+    if n_fit is not None and width is not None:
+        # Rock bumps and clutter beside a flange that passed the hit band tilt the pooled normal
+        # (large_overbreak seed 6: 9.4 cm at an arch's crown). Pooled again from each
+        # observation's hits within the face's half width + POOL_SLACK of its arch's offset,
+        # twice (the first pass moves the offsets the second cuts about).
+        left_out = {id(p) for (_, _, p), pl in zip(obs, placed, strict=True) if p.hits is not None and not pl}
+        for _ in range(POOL_PASSES):
+            n_near = _pooled_normal(_near_faces(members, n_mean, offsets, 0.5 * width + POOL_SLACK, left_out),
+                                    n_mean0)
+            if n_near is None:
+                break
+            n_mean = n_near
+            s_all = np.array([_offset(p, n_mean, noise, width) for _, _, p in obs])
+            offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
     weak = [not any(p.from_arch for _, p in m) for m in members]
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g, weak)
@@ -350,6 +372,25 @@ def _pooled_normal(members: list[list], n_mean: np.ndarray, skip: set | None = N
     if np.degrees(np.arccos(min(1.0, float(n @ n_mean)))) > POOLED_MAX_TURN_DEG:
         return None
     return n
+
+
+def _near_faces(members: list[list], n: np.ndarray, offsets: np.ndarray, band: float, left_out: set) -> list[list]:
+    """Per arch group, its observations placed by hits, each with only its hits near the face.
+
+    Near: within ``band`` of the group's offset along n. An observation left with fewer than 10
+    such hits, or in ``left_out`` (ids), is left out.
+    """
+    out = []
+    for m, t in zip(members, offsets, strict=True):
+        near = []
+        for r, p in m:
+            if p.hits is None or id(p) in left_out:
+                continue
+            keep = np.abs(p.hits @ n - t) <= band
+            if keep.sum() >= 10:
+                near.append((r, replace(p, hits=p.hits[keep])))
+        out.append(near)
+    return out
 
 
 def _offset(p, n: np.ndarray, noise: float | None = None, width: float | None = None) -> float:
