@@ -134,27 +134,30 @@ def merge_captures(results: Sequence[CaptureResult], merge_gap: float = 0.3, vox
             n_again = _pooled_normal(members, n_mean, skip)
             n_fit = n_fit if n_again is None else n_again
     placed_g = [bool(placed[group == gi].any()) for gi in range(g + 1)]
+
+    def group_offsets(s: np.ndarray) -> np.ndarray:
+        return np.array([_weighted_median(s[group == gi], w_all[group == gi]) for gi in range(g + 1)])
+
     if n_fit is not None:
         n_mean = n_fit
         s_all = np.array([_offset(p, n_mean, noise, width) for _, _, p in obs])
         # where the scan placed an arch by its hits, other observations of it count little
         w_all = np.where(placed | ~np.array(placed_g)[group], w_all, w_all * ROCK_DEPTH_WEIGHT)
         w_all = np.where(suspect, w_all * SUSPECT_WEIGHT, w_all)
-    offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
+    offsets = group_offsets(s_all)
     if n_fit is not None and width is not None:
         # Rock bumps and clutter beside a flange that passed the hit band tilt the pooled normal
-        # (large_overbreak seed 6: 9.4 cm at an arch's crown). Pooled again from each
+        # (large_overbreak seed 6: 9.4 cm at an arch's crown). Pooled again from each placed
         # observation's hits within the face's half width + POOL_SLACK of its arch's offset,
         # twice (the first pass moves the offsets the second cuts about).
-        left_out = {id(p) for (_, _, p), pl in zip(obs, placed, strict=True) if p.hits is not None and not pl}
+        not_placed = {id(p) for (_, _, p), pl in zip(obs, placed, strict=True) if not pl}
         for _ in range(POOL_PASSES):
-            n_near = _pooled_normal(_near_faces(members, n_mean, offsets, 0.5 * width + POOL_SLACK, left_out),
+            n_near = _pooled_normal(_near_faces(members, n_mean, offsets, 0.5 * width + POOL_SLACK, not_placed),
                                     n_mean0)
             if n_near is None:
                 break
             n_mean = n_near
-            s_all = np.array([_offset(p, n_mean, noise, width) for _, _, p in obs])
-            offsets = np.array([_weighted_median(s_all[group == gi], w_all[group == gi]) for gi in range(g + 1)])
+            offsets = group_offsets(np.array([_offset(p, n_mean, noise, width) for _, _, p in obs]))
     weak = [not any(p.from_arch for _, p in m) for m in members]
     if n_fit is not None:
         offsets = _beyond_by_spacing(offsets, placed_g, weak)
@@ -374,17 +377,17 @@ def _pooled_normal(members: list[list], n_mean: np.ndarray, skip: set | None = N
     return n
 
 
-def _near_faces(members: list[list], n: np.ndarray, offsets: np.ndarray, band: float, left_out: set) -> list[list]:
+def _near_faces(members: list[list], n: np.ndarray, offsets: np.ndarray, band: float, skip: set) -> list[list]:
     """Per arch group, its observations placed by hits, each with only its hits near the face.
 
-    Near: within ``band`` of the group's offset along n. An observation left with fewer than 10
-    such hits, or in ``left_out`` (ids), is left out.
+    Near: within ``band`` of the group's offset along n. An observation without hits, left with
+    fewer than 10 near ones, or in ``skip`` (ids), is left out.
     """
     out = []
     for m, t in zip(members, offsets, strict=True):
         near = []
         for r, p in m:
-            if p.hits is None or id(p) in left_out:
+            if p.hits is None or id(p) in skip:
                 continue
             keep = np.abs(p.hits @ n - t) <= band
             if keep.sum() >= 10:
