@@ -319,18 +319,43 @@ def _cut_corners(s_nodes: np.ndarray, med: np.ndarray, reach: float = 0.4,
 
     Within ``reach`` [m] of each end, a node whose tangent has turned more than
     ``max_turn_deg`` from the tangent ``reach`` inside is a corner (a lining's own curvature
-    turns a few degrees over that length): the profile's nodes end before it. Returns the
-    kept s range of the nodes and their mask.
+    turns a few degrees over that length): the profile's nodes end before it. Where the
+    profile still turns by more than that between ``reach`` and twice it inside (a foot
+    rounded into the floor), the tangent twice as far in is the wall's, and the corner may
+    reach that far (since the twenty-fourth session). Returns the kept s range of the nodes
+    and their mask.
     """
     if len(s_nodes) < 5 or s_nodes[-1] - s_nodes[0] < 4 * reach:
         return float(s_nodes[0]), float(s_nodes[-1]), np.ones(len(s_nodes), bool)
     tan = np.gradient(med, s_nodes, axis=0)
     ang = np.unwrap(np.arctan2(tan[:, 1], tan[:, 0]))
     lim = np.radians(max_turn_deg)
-    lo_ref = np.interp(s_nodes[0] + reach, s_nodes, ang)
-    hi_ref = np.interp(s_nodes[-1] - reach, s_nodes, ang)
-    bad_lo = (s_nodes < s_nodes[0] + reach) & (np.abs(ang - lo_ref) > lim)
-    bad_hi = (s_nodes > s_nodes[-1] - reach) & (np.abs(ang - hi_ref) > lim)
+
+    def reference(end: float, inward: float) -> tuple[float, float]:
+        """The wall's tangent angle near an end, and how far in [m] a corner may reach.
+
+        The tangent ``reach`` inside is the wall's, unless the profile's end runs along the
+        floor (within 30 deg of level) and the profile still turns there by more than the
+        limit over the next ``reach``: a foot rounded into a strip of floor (large_overbreak
+        seed 5's middle bays, where the cut fell on the floor, the wall's continuation then ran
+        along it and took 0.33 m of floor back at each end). Then the tangent twice as far in
+        is, and the corner may reach that far. Rubble on a wall's foot turns the tangent too
+        (the real mine roadway's lower walls: 62-116 deg within a metre), but stands steep:
+        cut there, the profile's straight continuation left the rock, and 9 % of the section's
+        spray samples fell off the standoff band, against 4.4 %.
+        """
+        a1 = np.interp(end + inward * reach, s_nodes, ang)
+        a2 = np.interp(end + 2 * inward * reach, s_nodes, ang)
+        near = np.abs(s_nodes - end) <= 0.5 * reach
+        level = bool(np.mean(np.abs(np.sin(ang[near]))) < 0.5) if near.any() else False
+        if level and abs(a1 - a2) > lim and s_nodes[-1] - s_nodes[0] >= 8 * reach:
+            return float(a2), 2 * reach
+        return float(a1), reach
+
+    lo_ref, lo_reach = reference(s_nodes[0], 1.0)
+    hi_ref, hi_reach = reference(s_nodes[-1], -1.0)
+    bad_lo = (s_nodes < s_nodes[0] + lo_reach) & (np.abs(ang - lo_ref) > lim)
+    bad_hi = (s_nodes > s_nodes[-1] - hi_reach) & (np.abs(ang - hi_ref) > lim)
     s_lo = float(s_nodes[np.flatnonzero(bad_lo)[-1] + 1]) if bad_lo.any() else float(s_nodes[0])
     s_hi = float(s_nodes[np.flatnonzero(bad_hi)[0] - 1]) if bad_hi.any() else float(s_nodes[-1])
     keep = (s_nodes >= s_lo) & (s_nodes <= s_hi)

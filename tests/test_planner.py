@@ -57,6 +57,33 @@ def test_a_strip_of_floor_at_a_foot_does_not_carry_the_profile_under_the_floor(b
     assert ends[:, 1].min() < low + 0.05
 
 
+def test_a_foot_rounded_into_a_strip_of_floor_ends_on_the_wall(bay):
+    """A wall's foot rounded into the floor (a 0.25 m quarter circle) beside a strip of floor
+    0.3 m wide. The corner test took the tangent 0.4 m in as the wall's; there the profile was
+    still turning, the cut fell on the floor, and the wall's continuation then ran along the
+    floor and took the strip back (large_overbreak seed 5's middle bays: 0.65 m of profile,
+    4 % of the bay planned on floor). The profile must end at the foot, on the wall."""
+    rng = np.random.default_rng(7)
+    left = bay.points[:, 1] > 0
+    y_foot = float(np.median(bay.points[left & (bay.points[:, 2] < 0.3), 1]))
+    r = 0.25
+    keep = ~(left & (bay.points[:, 2] < r))
+    th = np.linspace(0.0, np.pi / 2, int(r * np.pi / 2 / 0.04) + 1)  # from the wall at z = r to the floor
+    strip = np.arange(0.04, 0.35, 0.04)
+    yz = np.r_[np.c_[y_foot - r + r * np.cos(th), r - r * np.sin(th)], np.c_[y_foot - r - strip, np.zeros(len(strip))]]
+    n2 = np.r_[np.c_[-np.cos(th), np.sin(th)], np.tile([0.0, 1.0], (len(strip), 1))]
+    xs = np.arange(bay.arch_x[0], bay.arch_x[1] + 1e-9, 0.04)
+    P = np.c_[np.repeat(xs, len(yz)), np.tile(yz, (len(xs), 1))] + rng.normal(0, 0.005, (len(xs) * len(yz), 3))
+    N = np.c_[np.zeros(len(P)), np.tile(n2, (len(xs), 1))]
+    surf = fit_surface(np.r_[bay.points[keep], P], np.r_[bay.normals[keep], N], bay.arch_planes)
+    base = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    ends, _ = surf.profile_at(np.array(surf.s_range))
+    foot = ends[np.argmax(ends[:, 0])]  # the left end (u is y here)
+    assert foot[0] > y_foot - 0.1, foot  # at the wall's foot, not out on the floor (it was 0.35 m in)
+    assert foot[1] < 0.1, foot  # and down to the floor
+    assert surf.profile_length == pytest.approx(base.profile_length, abs=0.05)  # 0.26 m longer before
+
+
 def test_raster_order_bottom_up_zigzag_layers(bay):
     p = SprayParams()
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
