@@ -319,11 +319,17 @@ def _cut_corners(s_nodes: np.ndarray, med: np.ndarray, reach: float = 0.4,
 
     Within ``reach`` [m] of each end, a node whose tangent has turned more than
     ``max_turn_deg`` from the tangent ``reach`` inside is a corner (a lining's own curvature
-    turns a few degrees over that length): the profile's nodes end before it. Where the
-    profile still turns by more than that between ``reach`` and twice it inside (a foot
-    rounded into the floor), the tangent twice as far in is the wall's, and the corner may
-    reach that far (since the twenty-fourth session). Returns the kept s range of the nodes
-    and their mask.
+    turns a few degrees over that length): the profile's nodes end before it.
+
+    Where an end runs along the floor (within 30 deg of level over its last ``reach / 2``) and
+    the profile still turns by more than ``max_turn_deg`` between ``reach`` and twice it inside,
+    the tangent twice as far in is the wall's, and the corner may reach that far (since the
+    twenty-fourth session). That is a foot rounded into a strip of floor: large_overbreak seed
+    5's middle bays, where the cut fell on the floor and the wall's continuation took 0.33 m of
+    floor back at each end. Steep ends keep the tangent ``reach`` in: rubble on a wall's foot
+    turns the tangent too (the real mine roadway's lower walls, 62-116 deg within a metre), and
+    cut so, the straight continuation left the rock (9 % of that section's spray samples off
+    the standoff band, against 4.4 %). Returns the kept s range of the nodes and their mask.
     """
     if len(s_nodes) < 5 or s_nodes[-1] - s_nodes[0] < 4 * reach:
         return float(s_nodes[0]), float(s_nodes[-1]), np.ones(len(s_nodes), bool)
@@ -332,18 +338,7 @@ def _cut_corners(s_nodes: np.ndarray, med: np.ndarray, reach: float = 0.4,
     lim = np.radians(max_turn_deg)
 
     def reference(end: float, inward: float) -> tuple[float, float]:
-        """The wall's tangent angle near an end, and how far in [m] a corner may reach.
-
-        The tangent ``reach`` inside is the wall's, unless the profile's end runs along the
-        floor (within 30 deg of level) and the profile still turns there by more than the
-        limit over the next ``reach``: a foot rounded into a strip of floor (large_overbreak
-        seed 5's middle bays, where the cut fell on the floor, the wall's continuation then ran
-        along it and took 0.33 m of floor back at each end). Then the tangent twice as far in
-        is, and the corner may reach that far. Rubble on a wall's foot turns the tangent too
-        (the real mine roadway's lower walls: 62-116 deg within a metre), but stands steep:
-        cut there, the profile's straight continuation left the rock, and 9 % of the section's
-        spray samples fell off the standoff band, against 4.4 %.
-        """
+        """The wall's tangent angle near ``end``, and how far in [m] a corner may reach."""
         a1 = np.interp(end + inward * reach, s_nodes, ang)
         a2 = np.interp(end + 2 * inward * reach, s_nodes, ang)
         near = np.abs(s_nodes - end) <= 0.5 * reach

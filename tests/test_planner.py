@@ -84,6 +84,25 @@ def test_a_foot_rounded_into_a_strip_of_floor_ends_on_the_wall(bay):
     assert surf.profile_length == pytest.approx(base.profile_length, abs=0.05)  # 0.26 m longer before
 
 
+def test_a_steep_foot_that_bends_keeps_its_rock(bay):
+    """The rounded-foot rule applies to ends that run along the floor only. A wall's lowest metre
+    bulging 15 cm out and back (rubble, as on the real mine roadway's lower walls) turns the
+    tangent by more than 15 deg between 0.4 and 0.8 m from the end, but stands steep: judged
+    against the tangent 0.8 m in, the profile lost its foot up to 0.38 m above the floor."""
+    P, N = bay.points.copy(), bay.normals.copy()
+    low = (P[:, 1] > 0) & (P[:, 2] < 1.0)
+    z = P[low, 2]
+    P[low, 1] += 0.15 * np.sin(np.pi * z)
+    n = np.c_[-np.ones(len(z)), 0.15 * np.pi * np.cos(np.pi * z)]
+    N[low, 1:] = n / np.linalg.norm(n, axis=1, keepdims=True)
+    surf = fit_surface(P, N, bay.arch_planes)
+    ends, _ = surf.profile_at(np.array(surf.s_range))
+    foot = ends[np.argmax(ends[:, 0])]
+    assert foot[1] < 0.05, foot  # down to the floor (0.38 m above it when cut)
+    base = fit_surface(bay.points, bay.normals, bay.arch_planes)
+    assert surf.profile_length > base.profile_length  # the bulge adds, never takes away (20.89 m when cut)
+
+
 def test_raster_order_bottom_up_zigzag_layers(bay):
     p = SprayParams()
     surf = fit_surface(bay.points, bay.normals, bay.arch_planes)
